@@ -1,0 +1,1 @@
+//! geloc-corr3d2d (being built; see ARCHITECTURE.md).

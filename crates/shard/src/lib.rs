@@ -1,0 +1,1 @@
+//! geloc-shard (being built; see ARCHITECTURE.md).

@@ -1,0 +1,1 @@
+//! geloc-synth (being built; see ARCHITECTURE.md).

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Runs every test of the workspace: formatting, lints, Rust tests, Python tests.
+# Usage: bash scripts/test.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
+export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
+
+echo "== cargo fmt"
+cargo fmt --all --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== cargo test"
+cargo test --workspace --locked --no-fail-fast
+
+if [ -d tests/python ]; then
+  echo "== python tests"
+  bash scripts/py_env.sh
+  "$HOME/.cache/geloc/venv/bin/python" -m pytest -q tests/python
+fi

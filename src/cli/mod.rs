@@ -1,0 +1,30 @@
+//! Subcommand definitions and dispatch. Each subcommand lives in its own module.
+//!
+//! Exit codes: 0 ok, 1 a check failed, 2 bad usage or bad input (clap uses 2 for usage).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Exit code for a failed check.
+#[allow(dead_code)]
+pub const EXIT_CHECK_FAILED: u8 = 1;
+/// Exit code for bad usage or bad input.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+/// geloc: turn camera datasets with ground-truth depth into validated training data for
+/// relative camera pose regression (GeLoc3R).
+#[derive(Debug, Parser)]
+#[command(name = "geloc", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {}
+}
