@@ -1,0 +1,5 @@
+//! One module per on-disk format. Each exposes byte-level `parse_*` functions returning
+//! [`crate::ErrorKind`] and file-level `read_*` functions returning [`crate::FormatError`].
+
+pub(crate) mod bytes;
+pub mod colmap;

@@ -1,0 +1,19 @@
+//! `geloc-ingest`: reading the raw releases of the ten training datasets.
+//!
+//! This crate currently owns the *file format layer* ([`formats`]): one module per on-disk
+//! format (COLMAP models, TFRecord + Waymo `Frame` protos, NumPy `.npy`/`.npz`, PFM, LMB
+//! `.float3`, MVSNet `cam.txt`, ARKitScenes `.pincam`/`.traj`, RealEstate10K camera files,
+//! 16-bit PNG, single-channel EXR, HDF5 depth, CO3D `.jgz` annotations).
+//!
+//! Every parser is bounded by a [`Limits`] value (no allocation is sized from an untrusted
+//! length before it is checked), never panics on hostile bytes, and reports a
+//! [`FormatError`] naming the file, the format and what is wrong. Parsers return values
+//! *as stored in the file*: camera-convention conversions live in `geloc-core` and in the
+//! dataset adapters built on top of this layer.
+
+pub mod error;
+pub mod formats;
+pub mod limits;
+
+pub use error::{ErrorKind, Format, FormatError};
+pub use limits::Limits;
