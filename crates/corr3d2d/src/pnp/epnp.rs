@@ -1,0 +1,257 @@
+//! EPnP (Lepetit, Moreno-Noguer, Fua, IJCV 2009) in f64, with the planar case.
+//!
+//! The points are expressed by barycentric coordinates of control points placed at the
+//! centroid and along the principal axes (scaled by the axis standard deviation), so the
+//! coordinates are plain projections and need no matrix inversion. The camera-frame control
+//! points lie in the null space of the 2n x 3m system `M`; they are found from the smallest
+//! eigenvectors of `M^T M` with the N = 1, 2, 3 linearisations of the paper, each followed by
+//! Gauss-Newton on the control-point distances; the candidate with the smallest reprojection
+//! error wins.
+//!
+//! Planar case (paper Sect. 3.4): when the smallest singular value of the centred points is
+//! below [`PLANAR_RATIO`] times the largest, three control points in the plane are used
+//! (9 unknowns, 3 distance constraints). OpenCV has no such case and fails on coplanar samples
+//! (see the ransac anchors report). Collinear or coincident input returns `None`.
+
+use geloc_core::Intrinsics;
+use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+
+use crate::pnp::sum_sq_reproj;
+use crate::pose::Pose;
+
+/// Singular-value ratio s3 / s1 below which the planar variant is used (the anchors' bin edge).
+pub const PLANAR_RATIO: f64 = 0.01;
+/// Singular-value ratio s2 / s1 below which the points count as collinear.
+pub const COLLINEAR_RATIO: f64 = 1e-6;
+
+/// Principal axes of a point set: centroid, axes (columns, descending), singular values
+/// `sqrt(lambda_i / n)` (descending).
+pub fn principal_axes(points: &[[f64; 3]]) -> Option<(Vector3<f64>, Matrix3<f64>, Vector3<f64>)> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let c = points.iter().fold(Vector3::zeros(), |a, p| a + Vector3::from(*p)) / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = Vector3::from(*p) - c;
+        cov += d * d.transpose();
+    }
+    cov /= n;
+    let eig = SymmetricEigen::new(cov);
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let axes = Matrix3::from_columns(&idx.map(|i| eig.eigenvectors.column(i).into_owned()));
+    let s = Vector3::from(idx.map(|i| eig.eigenvalues[i].max(0.0).sqrt()));
+    (c.iter().all(|v| v.is_finite()) && s.iter().all(|v| v.is_finite())).then_some((c, axes, s))
+}
+
+/// EPnP on n >= 4 correspondences. `None` for fewer points, collinear/coincident points or a
+/// numerically failed solve.
+pub fn epnp(k: &Intrinsics, points: &[[f64; 3]], pixels: &[[f64; 2]]) -> Option<Pose> {
+    let n = points.len();
+    if n < 4 || pixels.len() != n {
+        return None;
+    }
+    let (c0, axes, s) = principal_axes(points)?;
+    if !(s[0] > 0.0) || s[1] <= COLLINEAR_RATIO * s[0] {
+        return None;
+    }
+    let planar = s[2] < PLANAR_RATIO * s[0];
+    let m = if planar { 3 } else { 4 };
+    // World control points.
+    let mut cw = vec![c0];
+    for a in 0..m - 1 {
+        cw.push(c0 + axes.column(a) * s[a]);
+    }
+    // Barycentric coordinates: alpha_{a+1} = (X - c0) . e_a / s_a, alpha_0 = 1 - sum.
+    let alphas: Vec<[f64; 4]> = points
+        .iter()
+        .map(|p| {
+            let d = Vector3::from(*p) - c0;
+            let mut al = [0.0; 4];
+            let mut sum = 0.0;
+            for a in 0..m - 1 {
+                al[a + 1] = d.dot(&axes.column(a)) / s[a];
+                sum += al[a + 1];
+            }
+            al[0] = 1.0 - sum;
+            al
+        })
+        .collect();
+    // M^T M accumulated row by row (3m x 3m).
+    let dim = 3 * m;
+    let mut mtm = DMatrix::<f64>::zeros(dim, dim);
+    let mut r1 = DVector::<f64>::zeros(dim);
+    let mut r2 = DVector::<f64>::zeros(dim);
+    for (al, uv) in alphas.iter().zip(pixels) {
+        let xn = (uv[0] - k.cx) / k.fx;
+        let yn = (uv[1] - k.cy) / k.fy;
+        for j in 0..m {
+            r1[3 * j] = al[j];
+            r1[3 * j + 1] = 0.0;
+            r1[3 * j + 2] = -al[j] * xn;
+            r2[3 * j] = 0.0;
+            r2[3 * j + 1] = al[j];
+            r2[3 * j + 2] = -al[j] * yn;
+        }
+        mtm.ger(1.0, &r1, &r1, 1.0);
+        mtm.ger(1.0, &r2, &r2, 1.0);
+    }
+    if !mtm.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let eig = SymmetricEigen::new(mtm);
+    let mut order: Vec<usize> = (0..dim).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let nv = if planar { 3 } else { 4 };
+    let null: Vec<DVector<f64>> =
+        order.iter().take(nv).map(|&i| eig.eigenvectors.column(i).into_owned()).collect();
+
+    // Control-point pairs and their world distances.
+    let pairs: Vec<(usize, usize)> = (0..m).flat_map(|a| (a + 1..m).map(move |b| (a, b))).collect();
+    let d2: Vec<f64> = pairs.iter().map(|&(a, b)| (cw[a] - cw[b]).norm_squared()).collect();
+    // dv[p][k] = v_k[a] - v_k[b] for pair p.
+    let dv: Vec<Vec<Vector3<f64>>> = pairs
+        .iter()
+        .map(|&(a, b)| {
+            null.iter()
+                .map(|v| {
+                    Vector3::new(
+                        v[3 * a] - v[3 * b],
+                        v[3 * a + 1] - v[3 * b + 1],
+                        v[3 * a + 2] - v[3 * b + 2],
+                    )
+                })
+                .collect()
+        })
+        .collect();
+
+    let mut best: Option<(f64, Pose)> = None;
+    let max_n = if planar { 2 } else { 3 };
+    for nb in 1..=max_n {
+        let Some(init) = init_betas(nb, &dv, &d2) else { continue };
+        let mut betas = vec![0.0; nv];
+        betas[..init.len()].copy_from_slice(&init);
+        gauss_newton_betas(&mut betas, &dv, &d2);
+        let Some(pose) = pose_from_betas(&betas, &null, &alphas, m, points) else { continue };
+        let err = sum_sq_reproj(&pose, k, points, pixels);
+        if err.is_finite() && best.as_ref().is_none_or(|(e, _)| err < *e) {
+            best = Some((err, pose));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+/// Linearised initial betas for N = 1, 2, 3 null vectors.
+fn init_betas(nb: usize, dv: &[Vec<Vector3<f64>>], d2: &[f64]) -> Option<Vec<f64>> {
+    match nb {
+        1 => {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (p, &d) in dv.iter().zip(d2) {
+                let q = p[0].norm_squared();
+                num += d * q;
+                den += q * q;
+            }
+            (den > 0.0).then(|| vec![(num / den).sqrt()])
+        }
+        2 | 3 => {
+            // Unknowns: products b_kl (k <= l) in lexicographic order.
+            let prods: Vec<(usize, usize)> =
+                (0..nb).flat_map(|a| (a..nb).map(move |b| (a, b))).collect();
+            let mut l = DMatrix::<f64>::zeros(dv.len(), prods.len());
+            for (r, p) in dv.iter().enumerate() {
+                for (c, &(a, b)) in prods.iter().enumerate() {
+                    l[(r, c)] = if a == b { p[a].norm_squared() } else { 2.0 * p[a].dot(&p[b]) };
+                }
+            }
+            let rho = DVector::from_column_slice(d2);
+            let sol = l.svd(true, true).solve(&rho, 1e-12).ok()?;
+            let b11 = sol[0];
+            let mut betas = vec![0.0; nb];
+            let sign = if b11 < 0.0 { -1.0 } else { 1.0 };
+            betas[0] = (sign * b11).max(0.0).sqrt();
+            for kk in 1..nb {
+                let diag = prods.iter().position(|&p| p == (kk, kk))?;
+                let off = prods.iter().position(|&p| p == (0, kk))?;
+                let bkk = sign * sol[diag];
+                betas[kk] = bkk.max(0.0).sqrt() * if sign * sol[off] < 0.0 { -1.0 } else { 1.0 };
+            }
+            betas.iter().all(|v| v.is_finite()).then_some(betas)
+        }
+        _ => None,
+    }
+}
+
+/// Gauss-Newton on `||sum_k beta_k dv_k||^2 = d^2` over all control-point pairs (5 steps).
+fn gauss_newton_betas(betas: &mut [f64], dv: &[Vec<Vector3<f64>>], d2: &[f64]) {
+    let nv = betas.len();
+    let residuals = |b: &[f64]| -> (DVector<f64>, DMatrix<f64>) {
+        let mut r = DVector::zeros(dv.len());
+        let mut j = DMatrix::zeros(dv.len(), nv);
+        for (i, p) in dv.iter().enumerate() {
+            let v: Vector3<f64> = p.iter().zip(b).fold(Vector3::zeros(), |a, (q, bk)| a + q * *bk);
+            r[i] = v.norm_squared() - d2[i];
+            for kk in 0..nv {
+                j[(i, kk)] = 2.0 * v.dot(&p[kk]);
+            }
+        }
+        (r, j)
+    };
+    for _ in 0..5 {
+        let (r, j) = residuals(betas);
+        let Ok(step) = j.svd(true, true).solve(&r, 1e-12) else { return };
+        let cand: Vec<f64> = betas.iter().zip(step.iter()).map(|(b, s)| b - s).collect();
+        if !cand.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let (rn, _) = residuals(&cand);
+        if rn.norm_squared() >= r.norm_squared() {
+            return;
+        }
+        betas.copy_from_slice(&cand);
+    }
+}
+
+/// Camera-frame points from betas, sign fixed to positive depth, then absolute orientation.
+fn pose_from_betas(
+    betas: &[f64],
+    null: &[DVector<f64>],
+    alphas: &[[f64; 4]],
+    m: usize,
+    points: &[[f64; 3]],
+) -> Option<Pose> {
+    let mut cc = [Vector3::zeros(); 4];
+    for (j, c) in cc.iter_mut().enumerate().take(m) {
+        for (b, v) in betas.iter().zip(null) {
+            *c += Vector3::new(v[3 * j], v[3 * j + 1], v[3 * j + 2]) * *b;
+        }
+    }
+    let mut pc: Vec<Vector3<f64>> =
+        alphas.iter().map(|al| (0..m).fold(Vector3::zeros(), |a, j| a + cc[j] * al[j])).collect();
+    let mean_z = pc.iter().map(|p| p.z).sum::<f64>();
+    if mean_z < 0.0 {
+        pc.iter_mut().for_each(|p| *p = -*p);
+    }
+    absolute_orientation(points, &pc)
+}
+
+/// Rigid `R, t` minimising `sum |R X_i + t - Y_i|^2` (Kabsch / Umeyama without scale).
+pub fn absolute_orientation(xs: &[[f64; 3]], ys: &[Vector3<f64>]) -> Option<Pose> {
+    let n = xs.len();
+    if n == 0 || ys.len() != n {
+        return None;
+    }
+    let cx = xs.iter().fold(Vector3::zeros(), |a, p| a + Vector3::from(*p)) / n as f64;
+    let cy = ys.iter().fold(Vector3::zeros(), |a, p| a + p) / n as f64;
+    let mut h = Matrix3::zeros();
+    for (x, y) in xs.iter().zip(ys) {
+        h += (y - cy) * (Vector3::from(*x) - cx).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let d = (u * vt).determinant().signum();
+    let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+    let pose = Pose { r, t: cy - r * cx };
+    pose.is_finite().then_some(pose)
+}
