@@ -3,3 +3,5 @@
 
 pub(crate) mod bytes;
 pub mod colmap;
+pub mod tfrecord;
+pub mod waymo_proto;
