@@ -1,0 +1,292 @@
+//! Record values and their byte encoding (docs/FORMAT.md section 5): [`Element`] types,
+//! [`OwnedRecord`], the [`RecordBuilder`], and the encoder/decoder of the record directory.
+
+use std::path::PathBuf;
+
+use crate::error::{Result, ShardError};
+use crate::format::{align8, le_u32, le_u64};
+use crate::schema::{Compression, DType, FieldSpec, Limits, Schema};
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// A numeric element type that a field can hold, encoded little-endian.
+pub trait Element: Copy + sealed::Sealed {
+    /// The schema dtype of this element type.
+    const DTYPE: DType;
+    /// Append the little-endian bytes of `vals` to `out`.
+    fn extend_le(vals: &[Self], out: &mut Vec<u8>);
+    /// Decode little-endian bytes (length a multiple of the item size).
+    fn from_le(bytes: &[u8]) -> Vec<Self>;
+}
+
+macro_rules! element {
+    ($t:ty, $d:expr, $n:expr) => {
+        impl sealed::Sealed for $t {}
+        impl Element for $t {
+            const DTYPE: DType = $d;
+            fn extend_le(vals: &[Self], out: &mut Vec<u8>) {
+                out.reserve(vals.len() * $n);
+                for v in vals {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            fn from_le(bytes: &[u8]) -> Vec<Self> {
+                bytes
+                    .chunks_exact($n)
+                    .map(|c| {
+                        let mut a = [0u8; $n];
+                        a.copy_from_slice(c);
+                        <$t>::from_le_bytes(a)
+                    })
+                    .collect()
+            }
+        }
+    };
+}
+element!(u8, DType::U8, 1);
+element!(i8, DType::I8, 1);
+element!(u16, DType::U16, 2);
+element!(i16, DType::I16, 2);
+element!(u32, DType::U32, 4);
+element!(i32, DType::I32, 4);
+element!(u64, DType::U64, 8);
+element!(i64, DType::I64, 8);
+element!(half::f16, DType::F16, 2);
+element!(f32, DType::F32, 4);
+element!(f64, DType::F64, 8);
+
+/// One field's decoded value: its dimensions and its raw little-endian bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldValue {
+    /// All dimensions (fixed and variable), empty for scalars, bytes and utf8.
+    pub shape: Vec<u32>,
+    /// Uncompressed bytes.
+    pub raw: Vec<u8>,
+}
+
+/// A record with owned, uncompressed field values in schema order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OwnedRecord {
+    /// The record's key (unique within its shard, e.g. `dataset/scene/frame`).
+    pub key: String,
+    /// One value per schema field, in schema order.
+    pub fields: Vec<FieldValue>,
+}
+
+/// Builds an [`OwnedRecord`] field by field with type and shape checks.
+#[derive(Debug)]
+pub struct RecordBuilder<'s> {
+    schema: &'s Schema,
+    key: String,
+    fields: Vec<Option<FieldValue>>,
+}
+
+fn builder_err(key: &str, field: &str, detail: String) -> ShardError {
+    ShardError::BadField {
+        path: PathBuf::from(format!("<record '{key}'>")),
+        record: 0,
+        field: field.to_owned(),
+        detail,
+    }
+}
+
+/// Check that `shape` and `raw_len` fit `spec` (FORMAT.md section 5 rules).
+pub(crate) fn check_value(spec: &FieldSpec, shape: &[u32], raw_len: u64) -> Result<(), String> {
+    if shape.len() != spec.rank() {
+        return Err(format!("rank {} but the schema says {}", shape.len(), spec.rank()));
+    }
+    for (j, (d, s)) in shape.iter().zip(&spec.shape).enumerate() {
+        if let Some(fixed) = s {
+            if d != fixed {
+                return Err(format!("dimension {j} is {d} but the schema fixes it to {fixed}"));
+            }
+        }
+    }
+    if let Some(item) = spec.dtype.item_size() {
+        let want = shape.iter().try_fold(item, |acc, &d| acc.checked_mul(u64::from(d)));
+        if want != Some(raw_len) {
+            return Err(format!(
+                "{raw_len} bytes but shape {shape:?} of {} needs {want:?}",
+                spec.dtype.name()
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl<'s> RecordBuilder<'s> {
+    /// Start a record with the given key.
+    pub fn new(schema: &'s Schema, key: impl Into<String>) -> Self {
+        RecordBuilder { schema, key: key.into(), fields: vec![None; schema.fields.len()] }
+    }
+
+    /// Set a field from its raw little-endian bytes and shape.
+    pub fn raw(&mut self, name: &str, shape: &[u32], raw: Vec<u8>) -> Result<&mut Self> {
+        let i = self.schema.field_index(name)?;
+        let spec = &self.schema.fields[i];
+        check_value(spec, shape, raw.len() as u64).map_err(|d| builder_err(&self.key, name, d))?;
+        if spec.dtype == DType::Utf8 && std::str::from_utf8(&raw).is_err() {
+            return Err(builder_err(&self.key, name, "not valid UTF-8".into()));
+        }
+        self.fields[i] = Some(FieldValue { shape: shape.to_vec(), raw });
+        Ok(self)
+    }
+
+    /// Set a numeric array field (C order).
+    pub fn array<T: Element>(
+        &mut self,
+        name: &str,
+        shape: &[u32],
+        data: &[T],
+    ) -> Result<&mut Self> {
+        let i = self.schema.field_index(name)?;
+        let dt = self.schema.fields[i].dtype;
+        if dt != T::DTYPE {
+            let d = format!("field is {} but {} values were given", dt.name(), T::DTYPE.name());
+            return Err(builder_err(&self.key, name, d));
+        }
+        let mut raw = Vec::new();
+        T::extend_le(data, &mut raw);
+        self.raw(name, shape, raw)
+    }
+
+    /// Set a `bytes` field.
+    pub fn bytes(&mut self, name: &str, data: &[u8]) -> Result<&mut Self> {
+        self.typed_blob(name, DType::Bytes, data)
+    }
+
+    /// Set a `utf8` field.
+    pub fn utf8(&mut self, name: &str, text: &str) -> Result<&mut Self> {
+        self.typed_blob(name, DType::Utf8, text.as_bytes())
+    }
+
+    fn typed_blob(&mut self, name: &str, want: DType, data: &[u8]) -> Result<&mut Self> {
+        let i = self.schema.field_index(name)?;
+        let dt = self.schema.fields[i].dtype;
+        if dt != want {
+            let d = format!("field is {} but {} was given", dt.name(), want.name());
+            return Err(builder_err(&self.key, name, d));
+        }
+        self.raw(name, &[], data.to_vec())
+    }
+
+    /// Finish; every field must have been set.
+    pub fn build(self) -> Result<OwnedRecord> {
+        let mut fields = Vec::with_capacity(self.fields.len());
+        for (spec, f) in self.schema.fields.iter().zip(self.fields) {
+            fields.push(f.ok_or_else(|| builder_err(&self.key, &spec.name, "not set".into()))?);
+        }
+        Ok(OwnedRecord { key: self.key, fields })
+    }
+}
+
+/// Encode `rec` per `schema` into record bytes (directory, payloads, padding).
+pub(crate) fn encode_record(
+    schema: &Schema,
+    rec: &OwnedRecord,
+    limits: &Limits,
+) -> Result<Vec<u8>> {
+    let err = |field: &str, d: String| builder_err(&rec.key, field, d);
+    if rec.key.is_empty() || rec.key.len() > crate::schema::MAX_KEY_BYTES {
+        return Err(err("<key>", format!("key length {} not in 1..=4096", rec.key.len())));
+    }
+    if rec.fields.len() != schema.fields.len() {
+        let d = format!("{} values for {} fields", rec.fields.len(), schema.fields.len());
+        return Err(err("<record>", d));
+    }
+    let mut payloads = Vec::with_capacity(rec.fields.len());
+    for (spec, v) in schema.fields.iter().zip(&rec.fields) {
+        check_value(spec, &v.shape, v.raw.len() as u64).map_err(|d| err(&spec.name, d))?;
+        if v.raw.len() as u64 > limits.max_field_bytes {
+            return Err(err(&spec.name, format!("{} bytes exceed the field limit", v.raw.len())));
+        }
+        if spec.dtype == DType::Utf8 && std::str::from_utf8(&v.raw).is_err() {
+            return Err(err(&spec.name, "not valid UTF-8".into()));
+        }
+        let stored = match spec.compression {
+            Compression::None => None,
+            Compression::Zstd(level) => Some(
+                zstd::bulk::compress(&v.raw, level)
+                    .map_err(|e| err(&spec.name, format!("zstd: {e}")))?,
+            ),
+        };
+        payloads.push(stored);
+    }
+    let dir_len = schema.directory_len();
+    let mut out = Vec::new();
+    for (v, p) in rec.fields.iter().zip(&payloads) {
+        let stored_len = p.as_ref().map_or(v.raw.len(), Vec::len) as u64;
+        out.extend_from_slice(&stored_len.to_le_bytes());
+        out.extend_from_slice(&(v.raw.len() as u64).to_le_bytes());
+        for d in &v.shape {
+            out.extend_from_slice(&d.to_le_bytes());
+        }
+    }
+    out.resize(dir_len as usize, 0);
+    for (v, p) in rec.fields.iter().zip(&payloads) {
+        out.extend_from_slice(p.as_deref().unwrap_or(&v.raw));
+        out.resize(align8(out.len() as u64) as usize, 0);
+    }
+    if out.len() as u64 > limits.max_record_bytes {
+        return Err(err("<record>", format!("{} bytes exceed the record limit", out.len())));
+    }
+    Ok(out)
+}
+
+/// Where one field lives inside a record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct FieldLoc {
+    pub start: usize,
+    pub stored_len: usize,
+    pub raw_len: u64,
+    pub dims: Vec<u32>,
+}
+
+/// Parse and check a record's directory. Errors are `(field name, detail)`.
+pub(crate) fn parse_record(
+    schema: &Schema,
+    rec: &[u8],
+    limits: &Limits,
+) -> Result<Vec<FieldLoc>, (String, String)> {
+    let mut locs = Vec::with_capacity(schema.fields.len());
+    let mut pos = 0u64;
+    let mut payload = schema.directory_len();
+    let short = |n: &str| (n.to_owned(), "record directory is cut off".to_owned());
+    for spec in &schema.fields {
+        let name = spec.name.as_str();
+        let stored_len = le_u64(rec, pos).ok_or_else(|| short(name))?;
+        let raw_len = le_u64(rec, pos + 8).ok_or_else(|| short(name))?;
+        pos += 16;
+        let mut dims = Vec::with_capacity(spec.rank());
+        for _ in 0..spec.rank() {
+            dims.push(le_u32(rec, pos).ok_or_else(|| short(name))?);
+            pos += 4;
+        }
+        if raw_len > limits.max_field_bytes {
+            let d =
+                format!("raw length {raw_len} exceeds the field limit {}", limits.max_field_bytes);
+            return Err((name.to_owned(), d));
+        }
+        check_value(spec, &dims, raw_len).map_err(|d| (name.to_owned(), d))?;
+        if spec.compression == Compression::None && stored_len != raw_len {
+            let d = format!("stored length {stored_len} != raw length {raw_len} (uncompressed)");
+            return Err((name.to_owned(), d));
+        }
+        let end = payload.checked_add(stored_len).filter(|&e| e <= rec.len() as u64);
+        let end = end.ok_or_else(|| (name.to_owned(), "payload runs past the record".into()))?;
+        locs.push(FieldLoc {
+            start: payload as usize,
+            stored_len: stored_len as usize,
+            raw_len,
+            dims,
+        });
+        payload = align8(end);
+    }
+    if payload != rec.len() as u64 {
+        let d = format!("record is {} bytes but its fields need {payload}", rec.len());
+        return Err(("<record>".into(), d));
+    }
+    Ok(locs)
+}

@@ -1,0 +1,292 @@
+//! The shard-set writer: rollover by size, the manifest as the commit point, and resumption
+//! after a crash (completed shards are verified against the input and kept; `.tmp` files are
+//! discarded). Identical input gives identical bytes.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Result, ShardError};
+use crate::format::SHARD_EXT;
+use crate::manifest::{Manifest, ManifestShard, MANIFEST_FORMAT, MANIFEST_NAME};
+use crate::reader::{ReadOptions, ShardReader};
+use crate::record::{encode_record, OwnedRecord};
+use crate::schema::{Limits, Schema};
+use crate::writer::{sync_dir, tmp_path_for, ShardSummary, ShardWriter};
+
+/// Options of a [`ShardSetWriter`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SetOptions {
+    /// File name prefix: shards are `<prefix>-NNNNN.gshd`.
+    pub prefix: String,
+    /// Roll over when the next record would take the record bytes past this.
+    pub target_shard_bytes: u64,
+    /// Roll over after this many records.
+    pub max_records_per_shard: u64,
+    /// Limits applied to records.
+    pub limits: Limits,
+    /// fsync files and directory (turn off only in tests).
+    pub fsync: bool,
+}
+
+impl Default for SetOptions {
+    fn default() -> Self {
+        SetOptions {
+            prefix: "shard".into(),
+            target_shard_bytes: 256 << 20,
+            max_records_per_shard: 1 << 24,
+            limits: Limits::default(),
+            fsync: true,
+        }
+    }
+}
+
+enum Current {
+    None,
+    Writing(Box<ShardWriter>),
+    /// Re-checking a completed shard from an earlier run: next record id and record bytes.
+    Matching {
+        reader: Box<ShardReader>,
+        pos: u64,
+        data: u64,
+    },
+}
+
+/// Writes a directory of shards plus `manifest.json`.
+pub struct ShardSetWriter {
+    dir: PathBuf,
+    schema: Schema,
+    opts: SetOptions,
+    kept: Vec<Option<(ShardReader, ShardSummary)>>,
+    current: Current,
+    done: Vec<ShardSummary>,
+}
+
+impl std::fmt::Debug for ShardSetWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ShardSetWriter")
+            .field("dir", &self.dir)
+            .field("done", &self.done.len())
+            .finish()
+    }
+}
+
+/// `<prefix>-NNNNN.gshd`.
+pub fn shard_file_name(prefix: &str, index: usize) -> String {
+    format!("{prefix}-{index:05}.{SHARD_EXT}")
+}
+
+fn remove(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(ShardError::io(path, e)),
+    }
+}
+
+impl ShardSetWriter {
+    /// Open `dir` for writing. Removes the manifest (the set is uncommitted until
+    /// [`ShardSetWriter::finish`]) and partial `.tmp` shards; keeps leading completed shards
+    /// that verify cleanly with this schema (they are compared with the input as it is pushed).
+    pub fn create(dir: impl AsRef<Path>, schema: &Schema, opts: SetOptions) -> Result<Self> {
+        schema.validate()?;
+        let dir = dir.as_ref().to_path_buf();
+        std::fs::create_dir_all(&dir).map_err(|e| ShardError::io(&dir, e))?;
+        remove(&dir.join(MANIFEST_NAME))?;
+        let mut kept = Vec::new();
+        let mut index = 0usize;
+        let read_opts = ReadOptions { limits: opts.limits, ..ReadOptions::default() };
+        loop {
+            let path = dir.join(shard_file_name(&opts.prefix, index));
+            remove(&tmp_path_for(&path))?;
+            if !path.exists() {
+                // Also clear a stray `.tmp` of the next index; later files are left to finish().
+                remove(&tmp_path_for(&dir.join(shard_file_name(&opts.prefix, index + 1))))?;
+                break;
+            }
+            let ok = ShardReader::open_with(&path, read_opts)
+                .ok()
+                .filter(|r| r.schema() == schema && r.verify_all().bad.is_empty());
+            let Some(r) = ok else { break };
+            let summary = ShardSummary {
+                path: path.clone(),
+                records: r.len(),
+                bytes: r.footer().file_len,
+                xxh3: r.file_xxh3(),
+            };
+            kept.push(Some((r, summary)));
+            index += 1;
+        }
+        if opts.fsync {
+            sync_dir(&dir)?;
+        }
+        Ok(ShardSetWriter {
+            dir,
+            schema: schema.clone(),
+            opts,
+            kept,
+            current: Current::None,
+            done: Vec::new(),
+        })
+    }
+
+    /// Records held by the completed shards kept from an earlier run.
+    pub fn committed_records(&self) -> u64 {
+        self.kept.iter().flatten().map(|(r, _)| r.len()).sum()
+    }
+
+    /// Accept every kept shard without re-pushing its records (call before the first push);
+    /// returns how many records the caller must skip.
+    pub fn skip_committed(&mut self) -> Result<u64> {
+        if !matches!(self.current, Current::None) || !self.done.is_empty() {
+            let detail = "skip_committed must be called before the first push".into();
+            return Err(ShardError::Manifest { path: self.dir.clone(), detail });
+        }
+        let n = self.committed_records();
+        for k in self.kept.iter_mut() {
+            if let Some((_, s)) = k.take() {
+                self.done.push(s);
+            }
+        }
+        Ok(n)
+    }
+
+    fn close_current(&mut self) -> Result<()> {
+        match std::mem::replace(&mut self.current, Current::None) {
+            Current::None => {}
+            Current::Writing(w) => self.done.push(w.finish()?),
+            Current::Matching { reader, pos, .. } => {
+                if pos != reader.len() {
+                    let detail = format!(
+                        "it holds {} records, the input ends its shard after {pos}",
+                        reader.len()
+                    );
+                    return Err(ShardError::ResumeMismatch {
+                        path: reader.path().to_path_buf(),
+                        detail,
+                    });
+                }
+                let i = self.done.len();
+                let s = self.kept.get_mut(i).and_then(Option::take).map(|(_, s)| s);
+                let s = s.ok_or_else(|| ShardError::ResumeMismatch {
+                    path: reader.path().to_path_buf(),
+                    detail: "kept shard missing".into(),
+                })?;
+                self.done.push(s);
+            }
+        }
+        Ok(())
+    }
+
+    fn open_next(&mut self) -> Result<()> {
+        let i = self.done.len();
+        if let Some(Some((r, _))) = self.kept.get(i) {
+            let reader = ShardReader::open_with(
+                r.path(),
+                ReadOptions { limits: self.opts.limits, ..Default::default() },
+            )?;
+            self.current = Current::Matching { reader: Box::new(reader), pos: 0, data: 0 };
+        } else {
+            let path = self.dir.join(shard_file_name(&self.opts.prefix, i));
+            let w =
+                ShardWriter::create_opts(&path, &self.schema, self.opts.limits, self.opts.fsync)?;
+            self.current = Current::Writing(Box::new(w));
+        }
+        Ok(())
+    }
+
+    /// Append a record (rolling over to a new shard when the current one is full).
+    pub fn push(&mut self, rec: &OwnedRecord) -> Result<()> {
+        let bytes = encode_record(&self.schema, rec, &self.opts.limits)?;
+        let len = bytes.len() as u64;
+        let (count, data) = match &self.current {
+            Current::None => (0, 0),
+            Current::Writing(w) => (w.len(), w.data_bytes()),
+            Current::Matching { pos, data, .. } => (*pos, *data),
+        };
+        let full = count > 0
+            && (data.saturating_add(len) > self.opts.target_shard_bytes
+                || count >= self.opts.max_records_per_shard);
+        if full {
+            self.close_current()?;
+        }
+        if matches!(self.current, Current::None) {
+            self.open_next()?;
+        }
+        match &mut self.current {
+            Current::Writing(w) => {
+                w.push_encoded(&rec.key, &bytes)?;
+            }
+            Current::Matching { reader, pos, data } => {
+                let mismatch = |detail: String| ShardError::ResumeMismatch {
+                    path: reader.path().to_path_buf(),
+                    detail,
+                };
+                if *pos >= reader.len() {
+                    return Err(mismatch(format!(
+                        "the input puts more than {} records in it",
+                        reader.len()
+                    )));
+                }
+                let e = reader.entry(*pos)?;
+                let same = e.length == len
+                    && e.xxh3 == xxhash_rust::xxh3::xxh3_64(&bytes)
+                    && reader.key(*pos)? == rec.key;
+                if !same {
+                    return Err(mismatch(format!("record {} ('{}') differs", *pos, rec.key)));
+                }
+                *pos += 1;
+                *data += len;
+            }
+            Current::None => {}
+        }
+        Ok(())
+    }
+
+    /// Finish the last shard, remove stale shards of earlier runs, write the manifest (the
+    /// commit point) and return it.
+    pub fn finish(mut self) -> Result<Manifest> {
+        self.close_current()?;
+        let mut index = self.done.len();
+        loop {
+            let path = self.dir.join(shard_file_name(&self.opts.prefix, index));
+            let tmp = tmp_path_for(&path);
+            if !path.exists() && !tmp.exists() {
+                break;
+            }
+            remove(&path)?;
+            remove(&tmp)?;
+            index += 1;
+        }
+        let mut shards = Vec::with_capacity(self.done.len());
+        let mut first = 0u64;
+        for (i, s) in self.done.iter().enumerate() {
+            shards.push(ManifestShard {
+                file: shard_file_name(&self.opts.prefix, i),
+                records: s.records,
+                bytes: s.bytes,
+                xxh3: format!("{:016x}", s.xxh3),
+                first_record: first,
+            });
+            first += s.records;
+        }
+        let manifest = Manifest {
+            format: MANIFEST_FORMAT.into(),
+            version: 1,
+            schema: self.schema.clone(),
+            record_count: first,
+            shards,
+        };
+        let path = self.dir.join(MANIFEST_NAME);
+        let tmp = tmp_path_for(&path);
+        std::fs::write(&tmp, manifest.to_json()).map_err(|e| ShardError::io(&tmp, e))?;
+        if self.opts.fsync {
+            std::fs::File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| ShardError::io(&tmp, e))?;
+        }
+        std::fs::rename(&tmp, &path).map_err(|e| ShardError::io(&path, e))?;
+        if self.opts.fsync {
+            sync_dir(&self.dir)?;
+        }
+        Ok(manifest)
+    }
+}
