@@ -23,3 +23,7 @@ pub use error::{Corr3d2dError, PnpbError};
 pub use pose::Pose;
 pub use unproject::{unproject_grid, GridPoints, UnprojectConfig};
 pub mod pnp;
+pub mod ransac;
+pub use ransac::{
+    solve, Mode, NotApplicable, PnpInput, PnpOutcome, PnpSolution, RansacConfig, StopReason,
+};

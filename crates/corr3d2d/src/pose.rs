@@ -61,7 +61,9 @@ impl Pose {
     /// Rotation angle of `R_self R_other^T`, radians.
     pub fn rotation_angle_to(&self, other: &Pose) -> f64 {
         let m = self.r * other.r.transpose();
-        (((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0)).acos()
+        // atan2 of the skew and symmetric parts: accurate near 0 (acos loses ~1e-8 rad there).
+        let s = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]);
+        (0.5 * s.norm()).atan2(0.5 * (m.trace() - 1.0))
     }
 
     /// Camera-2 centre in camera-1 coordinates, `-R^T t`.
