@@ -9,6 +9,7 @@
 //!   rollover, crash-safe resumption and the manifest ([`ShardSetWriter`]).
 //! * [`reader`]: the memory-mapped, validating reader ([`ShardReader`]) with
 //!   [`VerifyPolicy`]; [`view`]: borrowed [`Record`] and [`FieldView`] accessors.
+//! * [`sample`]: deterministic demo data for tests and benchmarks.
 //! * [`manifest`]: the manifest, [`ShardSet`] (global ids, key lookup) and
 //!   [`verify_manifest`].
 //!
@@ -19,6 +20,7 @@ pub mod format;
 pub mod manifest;
 pub mod reader;
 pub mod record;
+pub mod sample;
 pub mod schema;
 pub mod set_writer;
 pub mod view;

@@ -450,3 +450,14 @@ fn check_layout(path: &Path, b: &[u8], limits: &Limits) -> Result<(Header, Foote
     debug_assert_eq!(align64(64 + schema_len), header.data_offset);
     Ok((header, f, schema))
 }
+
+impl ShardReader {
+    /// The smallest key in the shard.
+    pub fn first_key(&self) -> Option<&str> {
+        self.key(self.order_at(0)?).ok()
+    }
+    /// The largest key in the shard.
+    pub fn last_key(&self) -> Option<&str> {
+        self.key(self.order_at(self.len().checked_sub(1)?)?).ok()
+    }
+}
