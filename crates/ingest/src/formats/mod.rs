@@ -3,5 +3,8 @@
 
 pub(crate) mod bytes;
 pub mod colmap;
+pub mod npy;
+pub mod npy_header;
+pub mod npz;
 pub mod tfrecord;
 pub mod waymo_proto;
