@@ -62,7 +62,7 @@ pub(crate) fn validate(
         return Err(Corr3d2dError::NegativeWeight { index: i, value: input.weights[i] });
     }
     let sum: f64 = input.weights.iter().sum();
-    if (sum - 1.0).abs() > cfg.weight_tolerance {
+    if n > 0 && (sum - 1.0).abs() > cfg.weight_tolerance {
         return Err(Corr3d2dError::WeightsNotNormalised { sum, tolerance: cfg.weight_tolerance });
     }
     let prior = match &input.prior {
