@@ -8,3 +8,4 @@ pub mod npy_header;
 pub mod npz;
 pub mod tfrecord;
 pub mod waymo_proto;
+pub mod hdf5;
