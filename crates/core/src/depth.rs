@@ -61,6 +61,60 @@ impl DepthMap {
         Ok(Self { width, height, data })
     }
 
+    /// From IEEE float16 bit patterns (CO3D's raw `depths/*.png`: the 16-bit PNG samples are
+    /// the bits of an f16 depth) times `scale_adjustment`. Policy as in [`DepthMap::from_f32`]:
+    /// NaN and infinite values (f16 exponent all ones, and products that overflow f32) and
+    /// negative values are set to 0 (invalid) and counted; 0 and -0 stay invalid uncounted.
+    pub fn from_f16_bits(
+        width: usize,
+        height: usize,
+        bits: &[u16],
+        scale_adjustment: f64,
+    ) -> Result<(Self, Sanitized), CoreError> {
+        check_len(width, height, bits.len())?;
+        if !scale_adjustment.is_finite() || scale_adjustment <= 0.0 {
+            return Err(CoreError::InvalidGeometry(format!(
+                "CO3D depth scale_adjustment must be positive and finite, got {scale_adjustment}"
+            )));
+        }
+        let data = bits
+            .iter()
+            .map(|&b| (f64::from(half::f16::from_bits(b).to_f32()) * scale_adjustment) as f32)
+            .collect();
+        Self::from_f32(width, height, data)
+    }
+
+    /// Built from values the caller has already sanitised (finite, >= 0); crate-internal.
+    pub(crate) fn from_clean(width: usize, height: usize, data: Vec<f32>) -> Self {
+        debug_assert_eq!(data.len(), width * height);
+        Self { width, height, data }
+    }
+
+    /// The `width x height` window whose top-left pixel is (left, top); errors when the
+    /// window does not lie inside the map.
+    pub fn crop(
+        &self,
+        left: usize,
+        top: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<Self, CoreError> {
+        let fits = left.checked_add(width).is_some_and(|r| r <= self.width)
+            && top.checked_add(height).is_some_and(|b| b <= self.height);
+        if !fits {
+            return Err(CoreError::InvalidGeometry(format!(
+                "depth crop {width}x{height} at ({left}, {top}) outside a {}x{} map",
+                self.width, self.height
+            )));
+        }
+        let mut data = Vec::with_capacity(width * height);
+        for v in top..top + height {
+            let row = v * self.width;
+            data.extend_from_slice(&self.data[row + left..row + left + width]);
+        }
+        Ok(Self { width, height, data })
+    }
+
     /// An all-invalid map.
     pub fn zeros(width: usize, height: usize) -> Self {
         Self { width, height, data: vec![0.0; width * height] }
@@ -117,6 +171,28 @@ mod tests {
         assert_eq!(s, Sanitized { non_finite: 2, negative: 1 });
         assert_eq!(d.valid_count(), 1);
         assert!(DepthMap::from_f32(3, 2, vec![0.0; 5]).is_err());
+    }
+
+    #[test]
+    fn f16_bits_co3d() {
+        // f16 bit patterns worked by hand: 0x3C00 = 1.0, 0x4000 = 2.0, 0x3E00 = 1.5,
+        // 0x7C00 = +inf, 0x7E00 = NaN, 0xBC00 = -1.0, 0x0000 = 0 (invalid, not counted).
+        let bits = [0x3C00, 0x4000, 0x3E00, 0x7C00, 0x7E00, 0xBC00, 0x0000, 0x3C00];
+        let (d, s) = DepthMap::from_f16_bits(4, 2, &bits, 2.0).unwrap();
+        assert_eq!(d.data(), &[2.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0, 2.0]);
+        assert_eq!(s, Sanitized { non_finite: 2, negative: 1 });
+        // 65504 (largest f16, 0x7BFF) times a scale that overflows f32 is counted as non-finite.
+        let (d, s) = DepthMap::from_f16_bits(1, 1, &[0x7BFF], 1e300).unwrap();
+        assert_eq!((d.data()[0], s.non_finite), (0.0, 1));
+        assert!(DepthMap::from_f16_bits(1, 1, &[0x3C00], 0.0).is_err());
+        assert!(DepthMap::from_f16_bits(2, 1, &[0x3C00], 1.0).is_err());
+    }
+
+    #[test]
+    fn crop_window() {
+        let (d, _) = DepthMap::from_f32(3, 2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap();
+        assert_eq!(d.crop(1, 0, 2, 2).unwrap().data(), &[2.0, 3.0, 5.0, 6.0]);
+        assert!(d.crop(2, 0, 2, 1).is_err());
     }
 
     #[test]

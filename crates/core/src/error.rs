@@ -25,4 +25,12 @@ pub enum CoreError {
     /// A geometric operation that cannot be carried out (e.g. a crop outside the image).
     #[error("invalid geometry: {0}")]
     InvalidGeometry(String),
+    /// Text handed to a pure parser (e.g. one line of a trajectory file) is malformed.
+    #[error("cannot parse {what}: {detail}")]
+    Parse {
+        /// What was being parsed (e.g. "ARKitScenes .traj line").
+        what: &'static str,
+        /// What is wrong, naming the field.
+        detail: String,
+    },
 }

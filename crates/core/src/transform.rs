@@ -79,7 +79,7 @@ impl<To, From> Transform<To, From> {
     }
 
     /// From a rotation matrix and translation; rejects non-finite or non-orthonormal R
-    /// (|R^T R - I|_max > 1e-6 or det R < 0). R is re-orthonormalised exactly.
+    /// (|R^T R - I|_max > 1e-6 or det R <= 0); R is stored as a unit quaternion.
     pub fn from_rt(r: &Matrix3<f64>, t: &Vector3<f64>) -> Result<Self, CoreError> {
         if !r.iter().all(|v| v.is_finite()) {
             return Err(CoreError::NonFinite("rotation"));
@@ -95,11 +95,12 @@ impl<To, From> Transform<To, From> {
         if det <= 0.0 {
             return Err(CoreError::InvalidRotation(format!("det R = {det:.6} (a reflection)")));
         }
-        let rot = Rotation3::from_matrix_eps(r, 1e-12, 100, Rotation3::identity());
-        Ok(Self::from_isometry(Isometry3::from_parts(
-            Translation3::from(*t),
-            UnitQuaternion::from_rotation_matrix(&rot),
-        )))
+        // Shepperd's quaternion of R, renormalised: exact (to rounding) for exact rotations,
+        // within O(1e-6) of R for the near-orthonormal matrices accepted above. (An iterative
+        // projection from the identity lost ~1e-12 and is ill-conditioned at 180 degrees.)
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+        let q = UnitQuaternion::new_normalize(q.into_inner());
+        Ok(Self::from_isometry(Isometry3::from_parts(Translation3::from(*t), q)))
     }
 
     /// From a row-major 3x4 or 4x4 matrix `[R | t]` (the last row of a 4x4 must be 0 0 0 1).
@@ -169,6 +170,15 @@ pub fn cam2_from_cam1(
     world_from_cam2: &WorldFromCam,
 ) -> Cam2FromCam1 {
     Transform::from_isometry(world_from_cam2.isometry().inverse() * world_from_cam1.isometry())
+}
+
+/// ReLoc3R's `pose2to1`: `cam1_from_cam2 = inv(world_from_cam1) * world_from_cam2`, mapping
+/// camera-2 points into camera 1 (the inverse of [`cam2_from_cam1`]).
+pub fn cam1_from_cam2(
+    world_from_cam1: &WorldFromCam,
+    world_from_cam2: &WorldFromCam,
+) -> Cam1FromCam2 {
+    Transform::from_isometry(world_from_cam1.isometry().inverse() * world_from_cam2.isometry())
 }
 
 #[cfg(test)]
