@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod shard;
+
 /// Exit code for a failed check.
 #[allow(dead_code)]
 pub const EXIT_CHECK_FAILED: u8 = 1;
@@ -22,9 +24,14 @@ pub struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Inspect or verify shard files and shard sets (docs/FORMAT.md).
+    Shard(shard::ShardArgs),
+}
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    match cli.command {}
+    match cli.command {
+        Command::Shard(args) => shard::run(args),
+    }
 }
