@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod synth;
+
 mod shard;
 
 /// Exit code for a failed check.
