@@ -6,9 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-mod synth;
-
 mod shard;
+mod synth;
 
 /// Exit code for a failed check.
 #[allow(dead_code)]
@@ -27,6 +26,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Render a synthetic scene with exact ground truth (RGB, depth, K, world_from_cam).
+    Synth(synth::SynthArgs),
     /// Inspect or verify shard files and shard sets (docs/FORMAT.md).
     Shard(shard::ShardArgs),
 }
@@ -34,6 +35,7 @@ enum Command {
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
     }
 }
