@@ -21,6 +21,9 @@ use crate::pose::Pose;
 
 /// Singular-value ratio s3 / s1 below which the planar variant is used (the anchors' bin edge).
 pub const PLANAR_RATIO: f64 = 0.01;
+/// Singular-value ratio s3 / s1 below which the four-control-point variant is not tried
+/// (its barycentric coordinates would divide by ~0).
+pub const FOUR_POINT_MIN_RATIO: f64 = 1e-7;
 /// Singular-value ratio s2 / s1 below which the points count as collinear.
 pub const COLLINEAR_RATIO: f64 = 1e-6;
 
@@ -58,7 +61,36 @@ pub fn epnp(k: &Intrinsics, points: &[[f64; 3]], pixels: &[[f64; 2]]) -> Option<
         return None;
     }
     let planar = s[2] < PLANAR_RATIO * s[0];
-    let m = if planar { 3 } else { 4 };
+    let four = if s[2] > FOUR_POINT_MIN_RATIO * s[0] {
+        solve_variant(k, points, pixels, &c0, &axes, &s, 4)
+    } else {
+        None
+    };
+    if !planar {
+        return four.map(|(_, p)| p);
+    }
+    // Near-planar: the planar variant drops the out-of-plane offsets, the general one is
+    // ill-conditioned; keep whichever reprojects the input better.
+    let three = solve_variant(k, points, pixels, &c0, &axes, &s, 3);
+    match (three, four) {
+        (Some(a), Some(b)) => Some(if b.0 < a.0 { b.1 } else { a.1 }),
+        (a, b) => a.or(b).map(|(_, p)| p),
+    }
+}
+
+/// EPnP with `m` control points (4 general, 3 planar): (sum of squared reprojection errors,
+/// pose) of the best beta candidate.
+fn solve_variant(
+    k: &Intrinsics,
+    points: &[[f64; 3]],
+    pixels: &[[f64; 2]],
+    c0: &Vector3<f64>,
+    axes: &Matrix3<f64>,
+    s: &Vector3<f64>,
+    m: usize,
+) -> Option<(f64, Pose)> {
+    let c0 = *c0;
+    let planar = m == 3;
     // World control points.
     let mut cw = vec![c0];
     for a in 0..m - 1 {
@@ -140,7 +172,7 @@ pub fn epnp(k: &Intrinsics, points: &[[f64; 3]], pixels: &[[f64; 2]]) -> Option<
             best = Some((err, pose));
         }
     }
-    best.map(|(_, p)| p)
+    best
 }
 
 /// Linearised initial betas for N = 1, 2, 3 null vectors.
