@@ -2,10 +2,17 @@
 //! [`crate::ErrorKind`] and file-level `read_*` functions returning [`crate::FormatError`].
 
 pub(crate) mod bytes;
+pub mod cam_txt;
 pub mod colmap;
+pub mod float3;
+pub mod hdf5;
 pub mod npy;
 pub mod npy_header;
 pub mod npz;
+pub mod pfm;
+pub mod pincam;
+pub mod re10k;
+pub(crate) mod text;
 pub mod tfrecord;
+pub mod traj;
 pub mod waymo_proto;
-pub mod hdf5;
