@@ -126,3 +126,17 @@ proptest! {
         prop_assert_eq!((c.depth_min, c.depth_interval, c.depth_num), (2.5, 0.01, None));
     }
 }
+
+proptest! {
+    #[test]
+    fn image_rotations_keep_projections(p in pose(), k in intrinsics(), w in 2usize..2000,
+                                        h in 2usize..2000, i in 0usize..4) {
+        use geloc_core::convert::rotate::ImageRotation;
+        let r = [ImageRotation::None, ImageRotation::Ccw90, ImageRotation::Cw90, ImageRotation::Half][i];
+        let x = p.apply(&nalgebra::Point3::new(0.3, -0.4, 5.0));
+        let uv = k.project(&p.inverse().apply(&x)).unwrap();
+        let (eu, ev) = r.map_pixel(uv.x, uv.y, w, h);
+        let got = r.intrinsics(&k, w, h).project(&r.world_from_cam(&p).inverse().apply(&x)).unwrap();
+        prop_assert!((got.x - eu).abs() < 1e-6 && (got.y - ev).abs() < 1e-6);
+    }
+}

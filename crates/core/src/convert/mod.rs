@@ -15,6 +15,7 @@
 //! | [`trajectory`] | ARKitScenes `.traj` axis-angle lines and pose interpolation |
 //! | [`re10k`] | RealEstate10K camera lines (normalised intrinsics, 3x4 world-to-camera) |
 //! | [`mvsnet`] | MVSNet / BlendedMVS `cam.txt` |
+//! | [`rotate`] | exact K and pose after 90 / 180 degree image rotations (ARKitScenes) |
 
 pub mod axes;
 pub mod colmap;
@@ -22,6 +23,7 @@ pub mod extrinsics;
 pub mod mvsnet;
 pub mod pytorch3d;
 pub mod re10k;
+pub mod rotate;
 pub mod trajectory;
 pub mod waymo;
 

@@ -17,6 +17,12 @@
 //!
 //! Integer roundings follow numpy (`round` = half to even). Depth and RGB are resampled with
 //! exactly the pixel mapping that K encodes (see [`apply`]), so K stays exact for them.
+//!
+//! Differences from DUSt3R, all deliberate: geometry is f64 (DUSt3R's K is float32, so its K
+//! differs from ours by float32 rounding, ~1e-5 relative); the step-5 offset is the exact
+//! `margin / 2` rounded half to even, where DUSt3R rounds the float32 difference
+//! `K - K2`, whose value for odd margins (x.5) is decided by float32 noise; depth and RGB
+//! sampling follow K exactly (see [`apply`] and [`filter`]).
 
 pub mod apply;
 pub mod bucket;
