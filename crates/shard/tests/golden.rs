@@ -45,7 +45,8 @@ fn golden_records(schema: &Schema) -> Vec<OwnedRecord> {
             let depth: Vec<f32> = (0..n).map(|j| 1.0 + 0.25 * j as f32 + i as f32).collect();
             let pts: Vec<f16> = (0..3 * n).map(|j| f16::from_f32(j as f32 * 0.5 - 1.0)).collect();
             let valid: Vec<u8> = (0..n).map(|j| (j % 2) as u8).collect();
-            let jpeg: Vec<u8> = [0xff, 0xd8, 0xff, 0xe0].iter().copied().chain(0..(10 + i as u8)).collect();
+            let jpeg: Vec<u8> =
+                [0xff, 0xd8, 0xff, 0xe0].iter().copied().chain(0..(10 + i as u8)).collect();
             let mut b = RecordBuilder::new(schema, key);
             b.bytes("jpeg", &jpeg).unwrap();
             b.array("depth", &[h, w], &depth).unwrap();
