@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod pnp;
 mod shard;
 mod synth;
 
@@ -30,6 +31,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Inspect or verify shard files and shard sets (docs/FORMAT.md).
     Shard(shard::ShardArgs),
+    /// Solve PnP problems of a PNPB file with the weighted RANSAC (paper or robust mode).
+    Pnp(pnp::PnpArgs),
 }
 
 /// Run a parsed command line.
@@ -37,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
+        Command::Pnp(args) => pnp::run(args),
     }
 }

@@ -11,6 +11,7 @@
 //! Convention: `X2 = R X1 + t` (a [`geloc_core::Cam2FromCam1`]), pixels in the pixel-centre
 //! convention of `geloc_core::Intrinsics`.
 
+pub mod batch;
 pub mod correspond;
 pub mod error;
 pub mod pose;
@@ -23,7 +24,10 @@ pub use error::{Corr3d2dError, PnpbError};
 pub use pose::Pose;
 pub use unproject::{unproject_grid, GridPoints, UnprojectConfig};
 pub mod pnp;
+pub mod pnpb;
 pub mod ransac;
+pub use batch::{problem_seed, solve_batch, solve_batch_timed, with_threads, Timed};
+pub use pnpb::{parse_pnpb, write_pnpb, PnpbProblem};
 pub use ransac::{
     solve, Mode, NotApplicable, PnpInput, PnpOutcome, PnpSolution, RansacConfig, StopReason,
 };
