@@ -4,13 +4,16 @@
 pub(crate) mod bytes;
 pub mod cam_txt;
 pub mod colmap;
+pub mod exr;
 pub mod float3;
 pub mod hdf5;
+pub mod jgz;
 pub mod npy;
 pub mod npy_header;
 pub mod npz;
 pub mod pfm;
 pub mod pincam;
+pub mod png16;
 pub mod re10k;
 pub(crate) mod text;
 pub mod tfrecord;
