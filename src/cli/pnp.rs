@@ -60,6 +60,9 @@ pub struct PnpArgs {
     /// Robust mode: PROSAC over the weight ranking.
     #[arg(long)]
     prosac: bool,
+    /// Robust mode: do not refine and score the prior as a hypothesis (ablation).
+    #[arg(long)]
+    no_prior_hypothesis: bool,
     /// Output CSV file.
     #[arg(long)]
     out: PathBuf,
@@ -80,6 +83,7 @@ pub fn run(args: PnpArgs) -> anyhow::Result<ExitCode> {
         max_iterations: args.iterations,
         threshold_px: args.threshold,
         prosac: args.prosac,
+        prior_hypothesis: base.prior_hypothesis && !args.no_prior_hypothesis,
         ..base
     };
     let mut priors = Vec::with_capacity(problems.len());
