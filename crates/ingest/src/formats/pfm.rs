@@ -107,7 +107,8 @@ pub fn read_pfm(path: &Path, limits: &Limits) -> Result<PfmImage, FormatError> {
 pub fn write_pfm<W: Write>(w: &mut W, img: &PfmImage) -> std::io::Result<()> {
     let magic = if img.channels == 3 { "PF" } else { "Pf" };
     let scale = if img.little_endian { -img.scale.abs() } else { img.scale.abs() };
-    write!(w, "{magic}\n{} {}\n{scale}\n", img.width, img.height)?;
+    // `%f`-style scale, as the common Python writers print it.
+    write!(w, "{magic}\n{} {}\n{scale:.6}\n", img.width, img.height)?;
     let row = img.width * img.channels;
     for r in (0..img.height).rev() {
         for v in img.data.get(r * row..(r + 1) * row).unwrap_or(&[]) {

@@ -1,8 +1,8 @@
 //! 16-bit single-channel PNG: depth in millimetres (ARKitScenes `lowres_depth`, WildRGB-D,
 //! ScanNet++ renders, DUSt3R outputs) and CO3D's depth PNGs whose 16-bit samples are the
 //! **bit patterns** of IEEE float16 values. Samples are big-endian in the file; this module
-//! returns them as native `u16` values. Interpreting them is [`mm_to_metres`] or
-//! [`f16_bits_to_f32`] (scale factors such as CO3D's `scale_adjustment` are the adapter's).
+//! returns them as native `u16` values, unchanged. Interpreting them (millimetres, f16 bits
+//! times `scale_adjustment`) is `geloc_core::DepthMap::from_u16` / `from_f16_bits`.
 
 use std::io::Write;
 use std::path::Path;
@@ -80,27 +80,6 @@ pub fn encode_png16<W: Write>(w: W, img: &Gray16) -> Result<(), ErrorKind> {
     wr.finish().map_err(|e| ErrorKind::decode("PNG", e))
 }
 
-/// Millimetre samples to metres (0 stays 0 = invalid).
-pub fn mm_to_metres(samples: &[u16]) -> Vec<f32> {
-    samples.iter().map(|&v| f32::from(v) / 1000.0).collect()
-}
-
-/// Reinterprets samples as IEEE float16 bit patterns (CO3D raw depth). Non-finite values and
-/// negative values map to 0 (invalid), as PyTorch3D's loader does for non-finite ones.
-pub fn f16_bits_to_f32(samples: &[u16]) -> Vec<f32> {
-    samples
-        .iter()
-        .map(|&b| {
-            let v = f32::from(half::f16::from_bits(b));
-            if v.is_finite() && v > 0.0 {
-                v
-            } else {
-                0.0
-            }
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,19 +92,19 @@ mod tests {
         encode_png16(&mut b, &mm).unwrap();
         let back = decode_png16(&b, &l).unwrap();
         assert_eq!(back, mm);
-        assert_eq!(mm_to_metres(&back.data)[3], 1.0);
         let depths = [0.0f32, 0.5, 1.25, 3.0, 100.0];
         let bits: Vec<u16> = depths.iter().map(|&d| half::f16::from_f32(d).to_bits()).collect();
         let img = Gray16 { width: 5, height: 1, data: bits };
         let mut b = Vec::new();
         encode_png16(&mut b, &img).unwrap();
-        assert_eq!(f16_bits_to_f32(&decode_png16(&b, &l).unwrap().data), depths.to_vec());
-        let odd = [
-            half::f16::NAN.to_bits(),
-            half::f16::INFINITY.to_bits(),
-            half::f16::from_f32(-1.0).to_bits(),
-        ];
-        assert_eq!(f16_bits_to_f32(&odd), vec![0.0; 3]);
+        // The f16 bit patterns survive bit-exactly (including NaN / inf patterns).
+        let back = decode_png16(&b, &l).unwrap().data;
+        let vals: Vec<f32> = back.iter().map(|&v| f32::from(half::f16::from_bits(v))).collect();
+        assert_eq!(vals, depths.to_vec());
+        let odd = Gray16 { width: 2, height: 1, data: vec![half::f16::NAN.to_bits(), 0xfc00] };
+        let mut b = Vec::new();
+        encode_png16(&mut b, &odd).unwrap();
+        assert_eq!(decode_png16(&b, &l).unwrap(), odd);
     }
 
     #[test]
