@@ -11,6 +11,9 @@
 //! Convention: `X2 = R X1 + t` (a [`geloc_core::Cam2FromCam1`]), pixels in the pixel-centre
 //! convention of `geloc_core::Intrinsics`.
 
+// `!(x > 0.0)` is used on purpose throughout: it also rejects NaN, which `x <= 0.0` would not.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod batch;
 pub mod correspond;
 pub mod error;

@@ -100,7 +100,7 @@ impl Reader<'_> {
         Ok(u64::from(self.u32(what)?) | (u64::from(self.u32(what)?) << 32))
     }
     fn f64s(&mut self, n: usize, what: &str) -> Result<Vec<f64>, PnpbError> {
-        let s = self.take(n.checked_mul(8).unwrap_or(usize::MAX), what)?;
+        let s = self.take(n.saturating_mul(8), what)?;
         Ok(s.chunks_exact(8)
             .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect())

@@ -203,11 +203,11 @@ fn init_betas(nb: usize, dv: &[Vec<Vector3<f64>>], d2: &[f64]) -> Option<Vec<f64
             let mut betas = vec![0.0; nb];
             let sign = if b11 < 0.0 { -1.0 } else { 1.0 };
             betas[0] = (sign * b11).max(0.0).sqrt();
-            for kk in 1..nb {
+            for (kk, beta) in betas.iter_mut().enumerate().skip(1) {
                 let diag = prods.iter().position(|&p| p == (kk, kk))?;
                 let off = prods.iter().position(|&p| p == (0, kk))?;
                 let bkk = sign * sol[diag];
-                betas[kk] = bkk.max(0.0).sqrt() * if sign * sol[off] < 0.0 { -1.0 } else { 1.0 };
+                *beta = bkk.max(0.0).sqrt() * if sign * sol[off] < 0.0 { -1.0 } else { 1.0 };
             }
             betas.iter().all(|v| v.is_finite()).then_some(betas)
         }
