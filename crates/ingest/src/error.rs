@@ -39,6 +39,8 @@ pub enum Format {
     Hdf5,
     /// CO3D gzip-compressed JSON (`.jgz`).
     Jgz,
+    /// A JPEG / PNG colour image.
+    Image,
 }
 
 impl fmt::Display for Format {
@@ -59,6 +61,7 @@ impl fmt::Display for Format {
             Format::Exr => "EXR",
             Format::Hdf5 => "HDF5",
             Format::Jgz => "jgz",
+            Format::Image => "image",
         };
         f.write_str(s)
     }

@@ -1,6 +1,9 @@
 //! `geloc-ingest`: reading the raw releases of the ten training datasets.
 //!
-//! This crate currently owns the *file format layer* ([`formats`]): one module per on-disk
+//! [`adapter`] defines the dataset adapter contract ([`adapter::Adapter`], [`adapter::RawView`],
+//! [`adapter::Registry`]); [`adapters`] holds the built-in adapters.
+//!
+//! The *file format layer* ([`formats`]) has one module per on-disk
 //! format (COLMAP models, TFRecord + Waymo `Frame` protos, NumPy `.npy`/`.npz`, PFM, LMB
 //! `.float3`, MVSNet `cam.txt`, ARKitScenes `.pincam`/`.traj`, RealEstate10K camera files,
 //! 16-bit PNG, single-channel EXR, HDF5 depth, CO3D `.jgz` annotations).
@@ -11,9 +14,12 @@
 //! *as stored in the file*: camera-convention conversions live in `geloc-core` and in the
 //! dataset adapters built on top of this layer.
 
+pub mod adapter;
+pub mod adapters;
 pub mod error;
 pub mod formats;
 pub mod limits;
 
+pub use adapter::{Adapter, AdapterError, RawView, Registry};
 pub use error::{ErrorKind, Format, FormatError};
 pub use limits::Limits;

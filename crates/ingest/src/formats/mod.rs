@@ -7,6 +7,7 @@ pub mod colmap;
 pub mod exr;
 pub mod float3;
 pub mod hdf5;
+pub mod image_size;
 pub mod jgz;
 pub mod npy;
 pub mod npy_header;

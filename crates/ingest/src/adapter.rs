@@ -1,0 +1,311 @@
+//! The dataset adapter contract and the adapter registry (rerun's importer pattern).
+//!
+//! An [`Adapter`] knows one dataset's raw layout and conventions. It lists the scenes under a
+//! root ([`Adapter::list_scenes`], sorted, failing fast with [`AdapterError::Incompatible`]
+//! when the root is not that dataset's layout) and streams a scene's views to a sink
+//! ([`Adapter::read_scene`]) as [`RawView`]s already in geloc's conventions (OpenCV axes,
+//! `world_from_cam`, pixel-centre intrinsics, z-depth with 0 = invalid). Frames that cannot
+//! be used are reported as [`Skip`]s with their file and reason instead of failing the scene;
+//! an `Err` from `read_scene` means the whole scene is unusable (the caller counts it, or
+//! stops under `--strict`). Writing the view store is not the adapter's job.
+//!
+//! [`Registry::builtin`] holds every built-in adapter, sorted by name; [`Registry::register`]
+//! adds custom ones.
+
+use std::fmt;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+use geloc_core::{CoreError, DepthMap, Intrinsics, WorldFromCam};
+
+use crate::error::FormatError;
+use crate::formats::image_size::ImageEncoding;
+use crate::limits::Limits;
+
+/// Where a view's depth came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DepthSource {
+    /// The dataset's own ground truth.
+    Dataset,
+    /// A user-supplied folder (e.g. predicted depth); never metric.
+    External,
+    /// No depth.
+    None,
+}
+
+/// The source bytes of a view's colour image, untouched.
+#[derive(Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    /// Encoded bytes as read from disk (or from a container such as a TFRecord).
+    pub bytes: Vec<u8>,
+    /// Their encoding.
+    pub encoding: ImageEncoding,
+}
+
+impl fmt::Debug for RgbImage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "RgbImage({:?}, {} bytes)", self.encoding, self.bytes.len())
+    }
+}
+
+/// One view in geloc's conventions, before it is written to the view store.
+#[derive(Debug, Clone)]
+pub struct RawView {
+    /// Adapter name (`"co3d"`, `"realestate10k"`, ...).
+    pub dataset: &'static str,
+    /// Scene id, stable and sortable (e.g. `"test/0bf152ef84195293"`).
+    pub scene: String,
+    /// Frame id within the scene, stable and sortable.
+    pub frame_id: String,
+    /// Colour image bytes.
+    pub rgb: RgbImage,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Depth at the image resolution, if any.
+    pub depth: Option<DepthMap>,
+    /// Where the depth came from.
+    pub depth_source: DepthSource,
+    /// Pinhole intrinsics, OpenCV pixel-centre convention.
+    pub intrinsics: Intrinsics,
+    /// Camera-to-world pose, OpenCV axes.
+    pub world_from_cam: WorldFromCam,
+    /// Whether poses and depth are in metres.
+    pub metric: bool,
+    /// Whether the dataset provides depth at all.
+    pub has_depth: bool,
+    /// The file the view was read from (image or container).
+    pub source: PathBuf,
+}
+
+/// A scene an adapter can read.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct SceneRef {
+    /// Adapter name.
+    pub dataset: &'static str,
+    /// Scene id (sort key).
+    pub name: String,
+    /// The dataset root it was listed from.
+    pub root: PathBuf,
+}
+
+/// A frame that was not turned into a view, with the file and the reason.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Skip {
+    /// Scene id.
+    pub scene: String,
+    /// Frame id, if the problem is frame-specific.
+    pub frame_id: Option<String>,
+    /// The file at fault (or that was expected).
+    pub path: PathBuf,
+    /// Machine-readable reason code (e.g. `"missing_image"`, `"invalid_pose"`).
+    pub reason: &'static str,
+    /// Human-readable detail.
+    pub detail: String,
+}
+
+/// What an adapter hands to the sink while reading a scene.
+#[derive(Debug)]
+pub enum SceneItem {
+    /// A usable view.
+    View(Box<RawView>),
+    /// A frame that was skipped.
+    Skipped(Skip),
+}
+
+/// The consumer of a scene's items; `ControlFlow::Break` asks the adapter to stop.
+pub type Sink<'a> = dyn FnMut(SceneItem) -> ControlFlow<()> + 'a;
+
+/// Errors that make a scene (or a whole root) unusable.
+#[derive(Debug, thiserror::Error)]
+pub enum AdapterError {
+    /// The root is not this adapter's layout (fail fast, try another adapter).
+    #[error("{dataset}: {} is not a {dataset} layout: {reason}", root.display())]
+    Incompatible {
+        /// Adapter name.
+        dataset: &'static str,
+        /// Root tried.
+        root: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// A required file is missing.
+    #[error("{}: missing {what}", path.display())]
+    Missing {
+        /// Expected path.
+        path: PathBuf,
+        /// What it should hold.
+        what: &'static str,
+    },
+    /// A file could not be parsed.
+    #[error(transparent)]
+    Format(#[from] FormatError),
+    /// Parsed values violate geloc's invariants (e.g. a non-orthonormal rotation).
+    #[error("{}: {source}", path.display())]
+    Core {
+        /// File the values came from.
+        path: PathBuf,
+        /// The violated invariant.
+        source: CoreError,
+    },
+    /// Two adapters with the same name were registered.
+    #[error("an adapter named {0:?} is already registered")]
+    Duplicate(&'static str),
+    /// Reading a directory failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// Directory or file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+}
+
+/// One dataset's reader.
+pub trait Adapter: Send + Sync {
+    /// CLI name (`geloc ingest --dataset <name>`), lowercase.
+    fn name(&self) -> &'static str;
+    /// One line for `geloc ingest --list`.
+    fn description(&self) -> &'static str;
+    /// Whether the dataset is metric.
+    fn metric(&self) -> bool;
+    /// Whether the dataset has depth.
+    fn has_depth(&self) -> bool;
+    /// Scenes under `root`, sorted by name; `Incompatible` if `root` is not this layout.
+    fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError>;
+    /// Streams the views of one scene, in frame-id order, to `sink`.
+    fn read_scene(
+        &self,
+        scene: &SceneRef,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError>;
+}
+
+/// A set of adapters keyed by unique name, iterated in name order.
+#[derive(Clone, Default)]
+pub struct Registry {
+    adapters: Vec<Arc<dyn Adapter>>,
+}
+
+impl fmt::Debug for Registry {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_list().entries(self.names()).finish()
+    }
+}
+
+impl Registry {
+    /// An empty registry.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The built-in adapters.
+    pub fn builtin() -> &'static Registry {
+        static BUILTIN: OnceLock<Registry> = OnceLock::new();
+        BUILTIN.get_or_init(|| {
+            let mut r = Registry::new();
+            let builtins: Vec<Arc<dyn Adapter>> =
+                vec![Arc::new(crate::adapters::realestate10k::RealEstate10K)];
+            for a in builtins {
+                // Built-in names are distinct literals; a clash would be a programming error
+                // caught by the registry test.
+                let _ = r.register(a);
+            }
+            r
+        })
+    }
+
+    /// Adds an adapter; fails if the name is taken.
+    pub fn register(&mut self, adapter: Arc<dyn Adapter>) -> Result<(), AdapterError> {
+        let name = adapter.name();
+        match self.adapters.binary_search_by(|a| a.name().cmp(name)) {
+            Ok(_) => Err(AdapterError::Duplicate(name)),
+            Err(pos) => {
+                self.adapters.insert(pos, adapter);
+                Ok(())
+            }
+        }
+    }
+
+    /// The adapter called `name`.
+    pub fn get(&self, name: &str) -> Option<&dyn Adapter> {
+        self.adapters
+            .binary_search_by(|a| a.name().cmp(name))
+            .ok()
+            .and_then(|i| self.adapters.get(i))
+            .map(|a| a.as_ref())
+    }
+
+    /// Adapter names, sorted.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.adapters.iter().map(|a| a.name()).collect()
+    }
+
+    /// Adapters in name order.
+    pub fn iter(&self) -> impl Iterator<Item = &dyn Adapter> {
+        self.adapters.iter().map(|a| a.as_ref())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Fake(&'static str);
+
+    impl Adapter for Fake {
+        fn name(&self) -> &'static str {
+            self.0
+        }
+        fn description(&self) -> &'static str {
+            "test adapter"
+        }
+        fn metric(&self) -> bool {
+            true
+        }
+        fn has_depth(&self) -> bool {
+            true
+        }
+        fn list_scenes(&self, root: &Path, _: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
+            Err(AdapterError::Incompatible {
+                dataset: self.0,
+                root: root.to_path_buf(),
+                reason: "fake".into(),
+            })
+        }
+        fn read_scene(
+            &self,
+            _: &SceneRef,
+            _: &Limits,
+            _: &mut Sink<'_>,
+        ) -> Result<(), AdapterError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn registry_sorted_unique() {
+        let mut r = Registry::new();
+        for n in ["zeta", "alpha", "mid"] {
+            r.register(Arc::new(Fake(n))).unwrap();
+        }
+        assert_eq!(r.names(), vec!["alpha", "mid", "zeta"]);
+        assert!(matches!(r.register(Arc::new(Fake("mid"))), Err(AdapterError::Duplicate("mid"))));
+        assert_eq!(r.get("zeta").unwrap().name(), "zeta");
+        assert!(r.get("nope").is_none());
+        let e = r.get("alpha").unwrap().list_scenes(Path::new("/x"), &Limits::default());
+        assert!(e.unwrap_err().to_string().contains("/x is not a alpha layout"));
+    }
+
+    #[test]
+    fn builtin_registry_has_distinct_adapters() {
+        let b = Registry::builtin();
+        assert!(b.names().contains(&"realestate10k"));
+        let mut names = b.names();
+        names.dedup();
+        assert_eq!(names.len(), b.iter().count());
+    }
+}
