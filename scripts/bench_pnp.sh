@@ -20,7 +20,7 @@ fi
 "$VENV/bin/python" -c "import numpy, cv2, poselib, pycolmap" 2>/dev/null ||
   "$VENV/bin/pip" install --quiet numpy opencv-python-headless poselib pycolmap
 
-(cd "$ROOT" && cargo build --release --locked --bin geloc)
+(cd "$ROOT" && cargo build --release --bin geloc)
 mkdir -p "$WORK"
 "$VENV/bin/python" "$ROOT/scripts/bench_pnp/bench.py" --shared "$SHARED" \
   --geloc "$CARGO_TARGET_DIR/release/geloc" --data "$WORK/data" --out "$WORK/results" "$@"

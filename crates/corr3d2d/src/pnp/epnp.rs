@@ -14,7 +14,7 @@
 //! (see the ransac anchors report). Collinear or coincident input returns `None`.
 
 use geloc_core::Intrinsics;
-use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SymmetricEigen, Vector3, Vector6};
 
 use crate::pnp::sum_sq_reproj;
 use crate::pose::Pose;
@@ -144,28 +144,26 @@ fn solve_variant(
     let pairs: Vec<(usize, usize)> = (0..m).flat_map(|a| (a + 1..m).map(move |b| (a, b))).collect();
     let d2: Vec<f64> = pairs.iter().map(|&(a, b)| (cw[a] - cw[b]).norm_squared()).collect();
     // dv[p][k] = v_k[a] - v_k[b] for pair p.
-    let dv: Vec<Vec<Vector3<f64>>> = pairs
+    let dv: Vec<[Vector3<f64>; 4]> = pairs
         .iter()
         .map(|&(a, b)| {
-            null.iter()
-                .map(|v| {
-                    Vector3::new(
-                        v[3 * a] - v[3 * b],
-                        v[3 * a + 1] - v[3 * b + 1],
-                        v[3 * a + 2] - v[3 * b + 2],
-                    )
-                })
-                .collect()
+            let mut row = [Vector3::zeros(); 4];
+            for (slot, v) in row.iter_mut().zip(&null) {
+                *slot = Vector3::new(
+                    v[3 * a] - v[3 * b],
+                    v[3 * a + 1] - v[3 * b + 1],
+                    v[3 * a + 2] - v[3 * b + 2],
+                );
+            }
+            row
         })
         .collect();
 
     let mut best: Option<(f64, Pose)> = None;
     let max_n = if planar { 2 } else { 3 };
     for nb in 1..=max_n {
-        let Some(init) = init_betas(nb, &dv, &d2) else { continue };
-        let mut betas = vec![0.0; nv];
-        betas[..init.len()].copy_from_slice(&init);
-        gauss_newton_betas(&mut betas, &dv, &d2);
+        let Some(mut betas) = init_betas(nb, &dv, &d2) else { continue };
+        gauss_newton_betas(&mut betas, nv, &dv, &d2);
         let Some(pose) = pose_from_betas(&betas, &null, &alphas, m, points) else { continue };
         let err = sum_sq_reproj(&pose, k, points, pixels);
         if err.is_finite() && best.as_ref().is_none_or(|(e, _)| err < *e) {
@@ -175,8 +173,33 @@ fn solve_variant(
     best
 }
 
+/// Solve the `q x q` (q <= 6) least-squares normal equations `A^T A x = A^T y` given as rows of
+/// `A` (first `q` entries used), with a tiny ridge for rank-deficient systems. Fixed-size, no
+/// allocation.
+fn least_squares(rows: &[[f64; 6]], y: &[f64], q: usize) -> Option<[f64; 6]> {
+    let mut ata = Matrix6::<f64>::zeros();
+    let mut aty = Vector6::<f64>::zeros();
+    for (r, &yi) in rows.iter().zip(y) {
+        for i in 0..q {
+            aty[i] += r[i] * yi;
+            for j in 0..q {
+                ata[(i, j)] += r[i] * r[j];
+            }
+        }
+    }
+    let tr = (0..q).map(|i| ata[(i, i)]).sum::<f64>().max(1e-300);
+    for i in 0..6 {
+        ata[(i, i)] += if i < q { 1e-14 * tr } else { 1.0 };
+    }
+    let x = ata.cholesky()?.solve(&aty);
+    let mut out = [0.0; 6];
+    out[..q].copy_from_slice(&x.as_slice()[..q]);
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
 /// Linearised initial betas for N = 1, 2, 3 null vectors.
-fn init_betas(nb: usize, dv: &[Vec<Vector3<f64>>], d2: &[f64]) -> Option<Vec<f64>> {
+fn init_betas(nb: usize, dv: &[[Vector3<f64>; 4]], d2: &[f64]) -> Option<[f64; 4]> {
+    let mut betas = [0.0; 4];
     match nb {
         1 => {
             let (mut num, mut den) = (0.0, 0.0);
@@ -185,63 +208,66 @@ fn init_betas(nb: usize, dv: &[Vec<Vector3<f64>>], d2: &[f64]) -> Option<Vec<f64
                 num += d * q;
                 den += q * q;
             }
-            (den > 0.0).then(|| vec![(num / den).sqrt()])
+            if !(den > 0.0) {
+                return None;
+            }
+            betas[0] = (num / den).sqrt();
         }
         2 | 3 => {
             // Unknowns: products b_kl (k <= l) in lexicographic order.
-            let prods: Vec<(usize, usize)> =
-                (0..nb).flat_map(|a| (a..nb).map(move |b| (a, b))).collect();
-            let mut l = DMatrix::<f64>::zeros(dv.len(), prods.len());
-            for (r, p) in dv.iter().enumerate() {
+            const P2: [(usize, usize); 3] = [(0, 0), (0, 1), (1, 1)];
+            const P3: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+            let prods: &[(usize, usize)] = if nb == 2 { &P2 } else { &P3 };
+            let mut rows = [[0.0; 6]; 6];
+            for (row, p) in rows.iter_mut().zip(dv) {
                 for (c, &(a, b)) in prods.iter().enumerate() {
-                    l[(r, c)] = if a == b { p[a].norm_squared() } else { 2.0 * p[a].dot(&p[b]) };
+                    row[c] = if a == b { p[a].norm_squared() } else { 2.0 * p[a].dot(&p[b]) };
                 }
             }
-            let rho = DVector::from_column_slice(d2);
-            let sol = l.svd(true, true).solve(&rho, 1e-12).ok()?;
-            let b11 = sol[0];
-            let mut betas = vec![0.0; nb];
-            let sign = if b11 < 0.0 { -1.0 } else { 1.0 };
-            betas[0] = (sign * b11).max(0.0).sqrt();
-            for (kk, beta) in betas.iter_mut().enumerate().skip(1) {
+            let sol = least_squares(&rows[..dv.len()], d2, prods.len())?;
+            let sign = if sol[0] < 0.0 { -1.0 } else { 1.0 };
+            betas[0] = (sign * sol[0]).max(0.0).sqrt();
+            for (kk, beta) in betas.iter_mut().enumerate().take(nb).skip(1) {
                 let diag = prods.iter().position(|&p| p == (kk, kk))?;
                 let off = prods.iter().position(|&p| p == (0, kk))?;
                 let bkk = sign * sol[diag];
                 *beta = bkk.max(0.0).sqrt() * if sign * sol[off] < 0.0 { -1.0 } else { 1.0 };
             }
-            betas.iter().all(|v| v.is_finite()).then_some(betas)
         }
-        _ => None,
+        _ => return None,
     }
+    betas.iter().all(|v| v.is_finite()).then_some(betas)
 }
 
-/// Gauss-Newton on `||sum_k beta_k dv_k||^2 = d^2` over all control-point pairs (5 steps).
-fn gauss_newton_betas(betas: &mut [f64], dv: &[Vec<Vector3<f64>>], d2: &[f64]) {
-    let nv = betas.len();
-    let residuals = |b: &[f64]| -> (DVector<f64>, DMatrix<f64>) {
-        let mut r = DVector::zeros(dv.len());
-        let mut j = DMatrix::zeros(dv.len(), nv);
+/// Gauss-Newton on `||sum_k beta_k dv_k||^2 = d^2` over all control-point pairs (5 steps),
+/// on the first `nv` betas.
+fn gauss_newton_betas(betas: &mut [f64; 4], nv: usize, dv: &[[Vector3<f64>; 4]], d2: &[f64]) {
+    let residuals = |b: &[f64; 4], rows: &mut [[f64; 6]; 6], r: &mut [f64; 6]| -> f64 {
+        let mut ss = 0.0;
         for (i, p) in dv.iter().enumerate() {
-            let v: Vector3<f64> = p.iter().zip(b).fold(Vector3::zeros(), |a, (q, bk)| a + q * *bk);
+            let v: Vector3<f64> = (0..nv).fold(Vector3::zeros(), |a, kk| a + p[kk] * b[kk]);
             r[i] = v.norm_squared() - d2[i];
+            ss += r[i] * r[i];
             for kk in 0..nv {
-                j[(i, kk)] = 2.0 * v.dot(&p[kk]);
+                rows[i][kk] = 2.0 * v.dot(&p[kk]);
             }
         }
-        (r, j)
+        ss
     };
+    let (mut rows, mut r) = ([[0.0; 6]; 6], [0.0; 6]);
+    let mut cur = residuals(betas, &mut rows, &mut r);
     for _ in 0..5 {
-        let (r, j) = residuals(betas);
-        let Ok(step) = j.svd(true, true).solve(&r, 1e-12) else { return };
-        let cand: Vec<f64> = betas.iter().zip(step.iter()).map(|(b, s)| b - s).collect();
-        if !cand.iter().all(|v| v.is_finite()) {
+        let Some(step) = least_squares(&rows[..dv.len()], &r[..dv.len()], nv) else { return };
+        let mut cand = *betas;
+        for kk in 0..nv {
+            cand[kk] -= step[kk];
+        }
+        let (mut rows2, mut r2) = ([[0.0; 6]; 6], [0.0; 6]);
+        let next = residuals(&cand, &mut rows2, &mut r2);
+        if !(next < cur) {
             return;
         }
-        let (rn, _) = residuals(&cand);
-        if rn.norm_squared() >= r.norm_squared() {
-            return;
-        }
-        betas.copy_from_slice(&cand);
+        (*betas, rows, r, cur) = (cand, rows2, r2, next);
     }
 }
 

@@ -120,18 +120,12 @@ pub fn refine(
 ) -> (Pose, f64) {
     let loss = cfg.loss;
     let mut pose = *init;
-    let mut cur = cost(&pose, k, points, pixels, idx, loss);
+    let (mut cur, mut jtj, mut jtr) = linearize(&pose, k, points, pixels, idx, loss);
     if !cur.is_finite() {
         return (pose, cur);
     }
     let mut lambda = 1e-4;
-    let mut need_lin = true;
-    let (mut jtj, mut jtr) = (Matrix6::zeros(), Vector6::zeros());
     for _ in 0..cfg.max_iterations {
-        if need_lin {
-            (jtj, jtr) = normal_equations(&pose, k, points, pixels, idx, loss);
-            need_lin = false;
-        }
         let mut a = jtj;
         for d in 0..6 {
             a[(d, d)] += lambda * jtj[(d, d)].max(1e-12);
@@ -148,14 +142,13 @@ pub fn refine(
             break;
         }
         let cand = apply_step(&pose, &step);
-        let c = cost(&cand, k, points, pixels, idx, loss);
+        // Cost and linearisation of the candidate in one pass (steps are rarely rejected).
+        let (c, cj, cr) = linearize(&cand, k, points, pixels, idx, loss);
         if c < cur {
             let rel = (cur - c) / cur.max(1e-300);
-            pose = cand;
-            cur = c;
+            (pose, cur, jtj, jtr) = (cand, c, cj, cr);
             lambda = (lambda * 0.1).max(1e-12);
-            need_lin = true;
-            if step.norm() < cfg.step_tol || rel < 1e-12 {
+            if step.norm() < cfg.step_tol || rel < 1e-10 {
                 break;
             }
         } else {
@@ -174,28 +167,32 @@ fn apply_step(p: &Pose, xi: &Vector6<f64>) -> Pose {
     Pose { r: dr * p.r, t: dr * p.t + Vector3::new(xi[3], xi[4], xi[5]) }
 }
 
-/// `J^T W J` and `J^T W r` at `pose` (left perturbation).
-fn normal_equations(
+/// Robust cost, `J^T W J` and `J^T W r` at `pose` (left perturbation), in one pass.
+fn linearize(
     pose: &Pose,
     k: &Intrinsics,
     points: &[[f64; 3]],
     pixels: &[[f64; 2]],
     idx: Option<&[usize]>,
     loss: Loss,
-) -> (Matrix6<f64>, Vector6<f64>) {
+) -> (f64, Matrix6<f64>, Vector6<f64>) {
+    let mut cost = 0.0;
     let mut jtj = Matrix6::zeros();
     let mut jtr = Vector6::zeros();
     let mut add = |i: usize| {
         let (Some(x), Some(uv)) = (points.get(i), pixels.get(i)) else { return };
         let p = pose.apply(&Vector3::from(*x));
         if !(p.z > 0.0) {
+            cost += loss.behind_cost();
             return;
         }
         let iz = 1.0 / p.z;
         let (xn, yn) = (p.x * iz, p.y * iz);
         let ru = k.fx * xn + k.cx - uv[0];
         let rv = k.fy * yn + k.cy - uv[1];
-        let w = loss.weight(ru * ru + rv * rv);
+        let s2 = ru * ru + rv * rv;
+        cost += if s2.is_finite() { loss.rho(s2) } else { loss.behind_cost() };
+        let w = loss.weight(s2);
         if w == 0.0 || !w.is_finite() {
             return;
         }
@@ -225,5 +222,5 @@ fn normal_equations(
         Some(ids) => ids.iter().for_each(|&i| add(i)),
         None => (0..points.len().min(pixels.len())).for_each(&mut add),
     }
-    (jtj, jtr)
+    (cost, jtj, jtr)
 }

@@ -68,8 +68,9 @@ pub struct RansacConfig {
     /// Robust mode: final LM refit on the inliers, kept only if it does not lose inliers.
     /// Default true.
     pub final_refit: bool,
-    /// Robust mode: also refine the prior with a graduated (coarse-to-fine threshold) LO and
-    /// score it as a hypothesis. Default true.
+    /// Robust mode: when the loop ends without reaching `confidence`, also refine the prior
+    /// with a graduated (coarse-to-fine threshold) LO and score it as a hypothesis.
+    /// Default true.
     pub prior_hypothesis: bool,
 }
 

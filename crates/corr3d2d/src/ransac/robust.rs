@@ -12,8 +12,9 @@
 //! 4. **Local optimisation**: whenever the best hypothesis improves, LM with a truncated loss
 //!    at the threshold over all points (PoseLib's LO), kept if it is better by the rule above.
 //!    The best minimal hypothesis alone is ~10x less accurate (anchors 2.4).
-//! 5. **Prior as a hypothesis**: the prior is refined with a coarse-to-fine truncated-loss LM
-//!    (thresholds 64, 32, 16, 8, 4, 2 px times `threshold_px / 2`) and competes like any other
+//! 5. **Prior as a hypothesis**: when the loop ran all its iterations without reaching the
+//!    confidence (a hard problem), the prior is refined with a coarse-to-fine truncated-loss LM
+//!    (thresholds 32, 16, 8, 4, 2, 1 times `threshold_px`) and competes like any other
 //!    hypothesis. A 1-5 deg prior puts inliers 8-40 px away, outside a 2 px consensus, so
 //!    scoring it as is (PoseLib `initial_pose`) helps little; the graduated refinement pulls
 //!    it in. A bad prior just loses.
@@ -91,22 +92,6 @@ pub(crate) fn run(
         }
     };
 
-    if cfg.prior_hypothesis {
-        if let Some(p) = prior {
-            let mut pose = p;
-            for f in [32.0, 16.0, 8.0, 4.0, 2.0, 1.0] {
-                let c = RefineConfig {
-                    max_iterations: 8,
-                    loss: Loss::Truncated { threshold: f * cfg.threshold_px },
-                    ..RefineConfig::default()
-                };
-                pose = refine(&pose, &input.k, input.points, input.pixels, None, &c).0;
-            }
-            consider(p, &mut best);
-            consider(pose, &mut best);
-        }
-    }
-
     let k = cfg.sample_size;
     let n = input.points.len() as f64;
     let mut sample = vec![0usize; k];
@@ -135,6 +120,22 @@ pub(crate) fn run(
                     break;
                 }
             }
+        }
+    }
+
+    if cfg.prior_hypothesis && stop == StopReason::MaxIterations {
+        if let Some(p) = prior {
+            let mut pose = p;
+            for f in [32.0, 16.0, 8.0, 4.0, 2.0, 1.0] {
+                let c = RefineConfig {
+                    max_iterations: 8,
+                    loss: Loss::Truncated { threshold: f * cfg.threshold_px },
+                    ..RefineConfig::default()
+                };
+                pose = refine(&pose, &input.k, input.points, input.pixels, None, &c).0;
+            }
+            consider(p, &mut best);
+            consider(pose, &mut best);
         }
     }
 
