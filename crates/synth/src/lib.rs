@@ -21,10 +21,11 @@
 //! platform's libm only through `sin`/`cos`/`atan2`/`asin`, used when placing cameras and
 //! texturing spheres. [`neutral`] writes the on-disk layout of `geloc synth`.
 //!
-//! Modules: [`scene`] (spec, generation, ray casting), [`render`] (frames), [`rig`] (rigs and
+//! Modules: [`scene`] (spec, generation, ray casting), [`bvh`] (culling), [`render`] (frames), [`rig`] (rigs and
 //! camera helpers), [`primitives`], [`texture`], [`neutral`] (files); per-rig content lives
 //! in a private `worlds` module.
 
+pub mod bvh;
 pub mod error;
 pub mod neutral;
 pub mod primitives;

@@ -17,6 +17,7 @@ use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::bvh::Bvh;
 use crate::primitives::{Hit, Ray, Shape};
 use crate::texture::Texture;
 use crate::{worlds, Rig, SynthError};
@@ -132,7 +133,8 @@ pub struct SurfaceHit {
 pub struct Scene {
     spec: SceneSpec,
     objects: Vec<SceneObject>,
-    bounds: Vec<(Point3<f64>, f64)>,
+    shapes: Vec<Shape>,
+    bvh: Bvh,
     holes: Vec<Hole>,
     light: Vector3<f64>,
     views: Vec<View>,
@@ -148,11 +150,13 @@ impl Scene {
         let mut content_rng = stream(spec.seed, 1);
         let mut camera_rng = stream(spec.seed, 2);
         let built = worlds::build(spec, &mut content_rng, &mut camera_rng)?;
-        let bounds = built.objects.iter().map(|o| o.shape.bounding_sphere()).collect();
+        let shapes: Vec<Shape> = built.objects.iter().map(|o| o.shape).collect();
+        let bvh = Bvh::build(&shapes);
         let mut scene = Scene {
             spec: *spec,
             objects: built.objects,
-            bounds,
+            shapes,
+            bvh,
             holes: Vec::new(),
             light: built.light.normalize(),
             views: built.views,
@@ -210,35 +214,10 @@ impl Scene {
         Ok(view_ray(self.view(i)?, u, v))
     }
 
-    /// Nearest surface hit along `ray` with `t > T_MIN`.
+    /// Nearest surface hit along `ray` with `t > T_MIN` (smallest `t`; an exact tie goes to
+    /// the smaller object index).
     pub fn cast(&self, ray: &Ray) -> Option<SurfaceHit> {
-        let dd = ray.dir.dot(&ray.dir);
-        let mut best: Option<(Hit, usize)> = None;
-        for (k, (obj, (c, r))) in self.objects.iter().zip(&self.bounds).enumerate() {
-            // Bounding-sphere rejection (also skips spheres entirely behind the best hit).
-            let oc = c - ray.origin;
-            let tc = oc.dot(&ray.dir) / dd;
-            let perp2 = oc.dot(&oc) - tc * tc * dd;
-            let r2 = r * r * (1.0 + 1e-9) + 1e-12;
-            if perp2 > r2 {
-                continue;
-            }
-            let half_chord = ((r2 - perp2).max(0.0) / dd).sqrt();
-            if tc + half_chord <= T_MIN {
-                continue;
-            }
-            if let Some((b, _)) = &best {
-                if tc - half_chord > b.t {
-                    continue;
-                }
-            }
-            if let Some(h) = obj.shape.intersect(ray, T_MIN) {
-                if best.as_ref().is_none_or(|(b, _)| h.t < b.t) {
-                    best = Some((h, k));
-                }
-            }
-        }
-        best.map(|(hit, object)| {
+        self.bvh.nearest(&self.shapes, ray, T_MIN).map(|(hit, object)| {
             let p = ray.origin + ray.dir * hit.t;
             let in_hole = self.holes.iter().any(|h| (p - h.center).norm() < h.radius);
             SurfaceHit { hit, object, in_hole }
