@@ -272,4 +272,36 @@ mod tests {
         assert!(h.normal.z < 0.0);
         assert!(q.intersect(&ray([1.5, 0.0, 3.0], [0.0, 0.0, -1.0]), 1e-9).is_none());
     }
+
+    proptest::proptest! {
+        /// A ray from outside aimed at a point of a solid's surface hits at or before that
+        /// point, and the hit lies on the surface.
+        #[test]
+        fn rays_hit_surfaces_where_aimed(
+            yaw in 0.0f64..6.28, hx in 0.2f64..2.0, hy in 0.2f64..2.0, hz in 0.2f64..2.0,
+            a in -1.0f64..1.0, b in -1.0f64..1.0, face in 0usize..6,
+            ox in -1.0f64..1.0, oy in -1.0f64..1.0, oz in -1.0f64..1.0, radius in 0.1f64..3.0,
+        ) {
+            let center = Point3::new(1.0, -2.0, 0.5);
+            let shape = Shape::yawed_box(center, Vector3::new(hx, hy, hz), yaw);
+            let Shape::Cuboid { rotation, half, .. } = shape else { unreachable!() };
+            // A point on face `face` of the box, in local coordinates.
+            let (k, sign) = (face % 3, if face < 3 { 1.0 } else { -1.0 });
+            let mut q = Vector3::new(a * half.x, b * half.y, a * b * half.z);
+            q[k] = sign * half[k];
+            let target = center + rotation * q;
+            let origin = center + Vector3::new(ox, oy, oz).normalize() * 20.0;
+            let ray = Ray { origin, dir: (target - origin) * 0.5 };
+            let h = shape.intersect(&ray, 1e-9).unwrap();
+            proptest::prop_assert!(h.t <= 2.0 + 1e-9);
+            proptest::prop_assert!(shape.surface_distance(&(origin + ray.dir * h.t)) < 1e-9);
+
+            let sphere = Shape::Sphere { center, radius };
+            let on = center + Vector3::new(a, b, ox).try_normalize(1e-3).unwrap_or(Vector3::x()) * radius;
+            let ray = Ray { origin, dir: on - origin };
+            let h = sphere.intersect(&ray, 1e-9).unwrap();
+            proptest::prop_assert!(h.t <= 1.0 + 1e-9);
+            proptest::prop_assert!(sphere.surface_distance(&(origin + ray.dir * h.t)) < 1e-9);
+        }
+    }
 }

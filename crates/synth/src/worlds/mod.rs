@@ -104,8 +104,8 @@ pub(crate) fn object(shape: Shape, texture: Texture) -> SceneObject {
     SceneObject { shape, texture }
 }
 
-/// The six faces of a closed room `[-hx, hx] x [-hy, hy] x [0, hz]` centred at `center`
-/// (floor at z = 0), each with its own random texture.
+/// The six faces of the closed room `[-hx, hx] x [-hy, hy] x [0, hz]` (floor at z = 0),
+/// each with its own random texture.
 pub(crate) fn room(rng: &mut ChaCha8Rng, hx: f64, hy: f64, hz: f64) -> Vec<SceneObject> {
     let mid = hz / 2.0;
     let (x, y, z) = (Vector3::x(), Vector3::y(), Vector3::z());
