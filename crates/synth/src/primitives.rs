@@ -278,7 +278,7 @@ mod tests {
         /// point, and the hit lies on the surface.
         #[test]
         fn rays_hit_surfaces_where_aimed(
-            yaw in 0.0f64..6.28, hx in 0.2f64..2.0, hy in 0.2f64..2.0, hz in 0.2f64..2.0,
+            yaw in 0.0f64..std::f64::consts::TAU, hx in 0.2f64..2.0, hy in 0.2f64..2.0, hz in 0.2f64..2.0,
             a in -1.0f64..1.0, b in -1.0f64..1.0, face in 0usize..6,
             ox in -1.0f64..1.0, oy in -1.0f64..1.0, oz in -1.0f64..1.0, radius in 0.1f64..3.0,
         ) {
