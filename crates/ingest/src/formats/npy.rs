@@ -88,6 +88,9 @@ pub struct NpyArray {
 
 fn parse_scalar(s: &str) -> Result<Scalar, ErrorKind> {
     let bad = || ErrorKind::Unsupported(format!("dtype {s:?}"));
+    if !s.is_ascii() {
+        return Err(bad());
+    }
     let (order, rest) = match s.as_bytes().first() {
         Some(b'<') | Some(b'=') => (false, &s[1..]),
         Some(b'>') => (true, &s[1..]),

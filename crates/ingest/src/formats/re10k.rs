@@ -56,7 +56,7 @@ pub fn parse_re10k(text: &str, limits: &Limits) -> Result<Re10kCameras, ErrorKin
     {
         return Err(ErrorKind::line(
             ln,
-            format!("expected a URL, found {:?}", &url[..url.len().min(60)]),
+            format!("expected a URL, found {:?}", url.chars().take(60).collect::<String>()),
         ));
     }
     let mut frames = Vec::new();
