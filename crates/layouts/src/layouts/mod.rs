@@ -1,0 +1,9 @@
+//! The built-in layout writers, one module per dataset.
+//! Add a writer: a module here, and one line in [`all`].
+
+use crate::Layout;
+
+/// Every built-in writer (unsorted; [`crate::registry`] sorts).
+pub fn all() -> Vec<Box<dyn Layout>> {
+    vec![]
+}
