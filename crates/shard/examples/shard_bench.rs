@@ -2,7 +2,8 @@
 //!
 //! * `shard_bench write DIR RECORDS BYTES`: writes RECORDS records whose main field is BYTES
 //!   of pseudo-random data (generated before timing) as a shard set with fsync; prints
-//!   `write_seconds=<s> bytes=<total file bytes>`.
+//!   `write_seconds=<s> bytes=<total file bytes>` (a trailing `nofsync` skips fsync, to
+//!   separate CPU from device time when profiling).
 //! * `shard_bench read DIR RUNS SEED`: reads every record of the set in a shuffled order,
 //!   alternately through `ShardSet::get` (mmap, xxh3 verified, field decoded) and through
 //!   plain `pread` of the same byte ranges; prints the median seconds of each.
@@ -18,7 +19,7 @@ use geloc_shard::{
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
-fn write(dir: &str, records: u64, size: usize) -> Res<()> {
+fn write(dir: &str, records: u64, size: usize, fsync: bool) -> Res<()> {
     let schema = Schema::new(
         "bench",
         vec![FieldSpec::bytes("jpeg"), FieldSpec::array("K", DType::F64, &[Some(4)])],
@@ -34,7 +35,7 @@ fn write(dir: &str, records: u64, size: usize) -> Res<()> {
         recs.push(b.build()?);
     }
     let t = Instant::now();
-    let opts = SetOptions { prefix: "bench".into(), ..SetOptions::default() };
+    let opts = SetOptions { prefix: "bench".into(), fsync, ..SetOptions::default() };
     let mut w = ShardSetWriter::create(dir, &schema, opts)?;
     for r in &recs {
         w.push(r)?;
@@ -98,7 +99,8 @@ fn read(dir: &str, runs: usize, seed: u64) -> Res<()> {
 fn main() -> Res<()> {
     let a: Vec<String> = std::env::args().skip(1).collect();
     match a.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
-        ["write", dir, n, size] => write(dir, n.parse()?, size.parse()?),
+        ["write", dir, n, size] => write(dir, n.parse()?, size.parse()?, true),
+        ["write", dir, n, size, "nofsync"] => write(dir, n.parse()?, size.parse()?, false),
         ["read", dir, runs, seed] => read(dir, runs.parse()?, seed.parse()?),
         _ => Err("usage: shard_bench write DIR RECORDS BYTES | read DIR RUNS SEED".into()),
     }

@@ -182,12 +182,43 @@ impl<'s> RecordBuilder<'s> {
     }
 }
 
-/// Encode `rec` per `schema` into record bytes (directory, payloads, padding).
-pub(crate) fn encode_record(
+/// A record encoded as pieces (directory, then payloads), borrowing uncompressed payloads
+/// from the record so that writers copy each byte once.
+pub(crate) struct Encoded<'r> {
+    dir: Vec<u8>,
+    payloads: Vec<std::borrow::Cow<'r, [u8]>>,
+    len: u64,
+}
+
+const ZEROS: [u8; 8] = [0; 8];
+
+impl<'r> Encoded<'r> {
+    /// Total record length.
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+    /// The record bytes in order: directory (padded), then each payload and its padding.
+    pub fn pieces(&self) -> impl Iterator<Item = &[u8]> {
+        std::iter::once(self.dir.as_slice()).chain(self.payloads.iter().flat_map(|p| {
+            let pad = (align8(p.len() as u64) - p.len() as u64) as usize;
+            [p.as_ref(), &ZEROS[..pad]]
+        }))
+    }
+    /// xxh3 of the record bytes.
+    pub fn xxh3(&self) -> u64 {
+        let mut h = xxhash_rust::xxh3::Xxh3::new();
+        self.pieces().for_each(|p| h.update(p));
+        h.digest()
+    }
+}
+
+/// Encode `rec` per `schema` (directory, payloads, padding) after checking it.
+pub(crate) fn encode<'r>(
     schema: &Schema,
-    rec: &OwnedRecord,
+    rec: &'r OwnedRecord,
     limits: &Limits,
-) -> Result<Vec<u8>> {
+) -> Result<Encoded<'r>> {
+    use std::borrow::Cow;
     let err = |field: &str, d: String| builder_err(&rec.key, field, d);
     if rec.key.is_empty() || rec.key.len() > crate::schema::MAX_KEY_BYTES {
         return Err(err("<key>", format!("key length {} not in 1..=4096", rec.key.len())));
@@ -197,6 +228,7 @@ pub(crate) fn encode_record(
         return Err(err("<record>", d));
     }
     let mut payloads = Vec::with_capacity(rec.fields.len());
+    let mut dir = Vec::with_capacity(schema.directory_len() as usize);
     for (spec, v) in schema.fields.iter().zip(&rec.fields) {
         check_value(spec, &v.shape, v.raw.len() as u64).map_err(|d| err(&spec.name, d))?;
         if v.raw.len() as u64 > limits.max_field_bytes {
@@ -205,34 +237,26 @@ pub(crate) fn encode_record(
         if spec.dtype == DType::Utf8 && std::str::from_utf8(&v.raw).is_err() {
             return Err(err(&spec.name, "not valid UTF-8".into()));
         }
-        let stored = match spec.compression {
-            Compression::None => None,
-            Compression::Zstd(level) => Some(
+        let stored: Cow<'r, [u8]> = match spec.compression {
+            Compression::None => Cow::Borrowed(&v.raw),
+            Compression::Zstd(level) => Cow::Owned(
                 zstd::bulk::compress(&v.raw, level)
                     .map_err(|e| err(&spec.name, format!("zstd: {e}")))?,
             ),
         };
+        dir.extend_from_slice(&(stored.len() as u64).to_le_bytes());
+        dir.extend_from_slice(&(v.raw.len() as u64).to_le_bytes());
+        for d in &v.shape {
+            dir.extend_from_slice(&d.to_le_bytes());
+        }
         payloads.push(stored);
     }
-    let dir_len = schema.directory_len();
-    let mut out = Vec::new();
-    for (v, p) in rec.fields.iter().zip(&payloads) {
-        let stored_len = p.as_ref().map_or(v.raw.len(), Vec::len) as u64;
-        out.extend_from_slice(&stored_len.to_le_bytes());
-        out.extend_from_slice(&(v.raw.len() as u64).to_le_bytes());
-        for d in &v.shape {
-            out.extend_from_slice(&d.to_le_bytes());
-        }
+    dir.resize(schema.directory_len() as usize, 0);
+    let len = dir.len() as u64 + payloads.iter().map(|p| align8(p.len() as u64)).sum::<u64>();
+    if len > limits.max_record_bytes {
+        return Err(err("<record>", format!("{len} bytes exceed the record limit")));
     }
-    out.resize(dir_len as usize, 0);
-    for (v, p) in rec.fields.iter().zip(&payloads) {
-        out.extend_from_slice(p.as_deref().unwrap_or(&v.raw));
-        out.resize(align8(out.len() as u64) as usize, 0);
-    }
-    if out.len() as u64 > limits.max_record_bytes {
-        return Err(err("<record>", format!("{} bytes exceed the record limit", out.len())));
-    }
-    Ok(out)
+    Ok(Encoded { dir, payloads, len })
 }
 
 /// Where one field lives inside a record.

@@ -8,7 +8,7 @@ use crate::error::{Result, ShardError};
 use crate::format::SHARD_EXT;
 use crate::manifest::{Manifest, ManifestShard, MANIFEST_FORMAT, MANIFEST_NAME};
 use crate::reader::{ReadOptions, ShardReader};
-use crate::record::{encode_record, OwnedRecord};
+use crate::record::{encode, OwnedRecord};
 use crate::schema::{Limits, Schema};
 use crate::writer::{sync_dir, tmp_path_for, ShardSummary, ShardWriter};
 
@@ -195,8 +195,8 @@ impl ShardSetWriter {
 
     /// Append a record (rolling over to a new shard when the current one is full).
     pub fn push(&mut self, rec: &OwnedRecord) -> Result<()> {
-        let bytes = encode_record(&self.schema, rec, &self.opts.limits)?;
-        let len = bytes.len() as u64;
+        let enc = encode(&self.schema, rec, &self.opts.limits)?;
+        let (len, xxh3) = (enc.len(), enc.xxh3());
         let (count, data) = match &self.current {
             Current::None => (0, 0),
             Current::Writing(w) => (w.len(), w.data_bytes()),
@@ -213,7 +213,7 @@ impl ShardSetWriter {
         }
         match &mut self.current {
             Current::Writing(w) => {
-                w.push_encoded(&rec.key, &bytes)?;
+                w.push_encoded(&rec.key, &enc, xxh3)?;
             }
             Current::Matching { reader, pos, data } => {
                 let mismatch = |detail: String| ShardError::ResumeMismatch {
@@ -227,9 +227,7 @@ impl ShardSetWriter {
                     )));
                 }
                 let e = reader.entry(*pos)?;
-                let same = e.length == len
-                    && e.xxh3 == xxhash_rust::xxh3::xxh3_64(&bytes)
-                    && reader.key(*pos)? == rec.key;
+                let same = e.length == len && e.xxh3 == xxh3 && reader.key(*pos)? == rec.key;
                 if !same {
                     return Err(mismatch(format!("record {} ('{}') differs", *pos, rec.key)));
                 }

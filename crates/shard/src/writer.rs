@@ -6,12 +6,12 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use xxhash_rust::xxh3::{xxh3_64, Xxh3};
+use xxhash_rust::xxh3::Xxh3;
 
 use crate::error::{Result, ShardError};
 use crate::format::{align8, Footer, Header, FOOTER_LEN, INDEX_ENTRY_LEN};
 use crate::reader::IndexEntry;
-use crate::record::{encode_record, OwnedRecord};
+use crate::record::{encode, Encoded, OwnedRecord};
 use crate::schema::{Limits, Schema};
 
 /// What a finished shard looks like (the manifest entry's facts).
@@ -85,7 +85,7 @@ impl ShardWriter {
         let mut w = ShardWriter {
             final_path: path.to_path_buf(),
             tmp_path,
-            out: Some(BufWriter::with_capacity(256 << 10, file)),
+            out: Some(BufWriter::with_capacity(16 << 10, file)),
             schema: schema.clone(),
             limits,
             meta: Xxh3::new(),
@@ -136,11 +136,11 @@ impl ShardWriter {
 
     /// Encode and append a record; returns its id in this shard.
     pub fn push(&mut self, rec: &OwnedRecord) -> Result<u64> {
-        let bytes = encode_record(&self.schema, rec, &self.limits)?;
-        self.push_encoded(&rec.key, &bytes)
+        let enc = encode(&self.schema, rec, &self.limits)?;
+        self.push_encoded(&rec.key, &enc, enc.xxh3())
     }
 
-    pub(crate) fn push_encoded(&mut self, key: &str, bytes: &[u8]) -> Result<u64> {
+    pub(crate) fn push_encoded(&mut self, key: &str, enc: &Encoded<'_>, xxh3: u64) -> Result<u64> {
         if self.len() >= self.limits.max_records {
             return Err(ShardError::LimitExceeded {
                 path: self.final_path.clone(),
@@ -151,12 +151,14 @@ impl ShardWriter {
         }
         let entry = IndexEntry {
             offset: self.pos,
-            length: bytes.len() as u64,
-            xxh3: xxh3_64(bytes),
+            length: enc.len(),
+            xxh3,
             key_offset: self.keys.len() as u64,
             key_len: key.len() as u64,
         };
-        self.write(bytes, false)?;
+        for piece in enc.pieces() {
+            self.write(piece, false)?;
+        }
         self.keys.extend_from_slice(key.as_bytes());
         self.entries.push(entry);
         Ok(self.len() - 1)
