@@ -130,3 +130,48 @@ fn paper_mode_runs_all_iterations_and_reports_paper_score() {
     assert_eq!(r.stop, StopReason::Confident);
     assert!(r.iterations < 50);
 }
+
+/// Replays fixed hypotheses, one per sample.
+struct Scripted {
+    poses: Vec<Pose>,
+    i: usize,
+}
+
+impl geloc_corr3d2d::ransac::estimator::Estimator for Scripted {
+    fn sample_size(&self) -> usize {
+        6
+    }
+    fn estimate(&mut self, _sample: &[usize], out: &mut Vec<Pose>) {
+        out.clear();
+        out.push(self.poses[self.i % self.poses.len()]);
+        self.i += 1;
+    }
+}
+
+#[test]
+fn paper_selection_is_strict_first_best_and_prior_breaks_ties() {
+    use geloc_corr3d2d::ransac::consensus::Consensus;
+    use geloc_corr3d2d::ransac::estimator::Data;
+    use geloc_corr3d2d::ransac::paper::run_with;
+    let s = synth(21, 600, 0.0, 0.0, false, Scene::General);
+    let data = Data { k: &s.k, points: &s.points, pixels: &s.pixels };
+    let exact = s.gt;
+    // Same inlier count (all), slightly different pose.
+    let tilt = nalgebra::Rotation3::from_scaled_axis(nalgebra::Vector3::new(1e-5, 0.0, 0.0));
+    let near = Pose { r: tilt.matrix() * s.gt.r, t: s.gt.t };
+    let cfg = RansacConfig { max_iterations: 4, ..RansacConfig::paper() };
+    let run = |prior: Option<Pose>, poses: Vec<Pose>| {
+        let cons = Consensus::new(data, &s.weights, 2.0, prior, 0.5, 10.0);
+        assert_eq!(cons.count_inliers(&near), s.points.len());
+        let mut est = Scripted { poses, i: 0 };
+        run_with(&cfg, &cons, &mut est, |_, _| true, 0).unwrap().pose
+    };
+    // Without a prior all scores tie: the first hypothesis is kept.
+    assert_eq!(run(None, vec![near, exact]), near);
+    assert_eq!(run(None, vec![exact, near]), exact);
+    // With the prior at `exact`, its prior term is larger and breaks the tie in its favour.
+    assert_eq!(run(Some(exact), vec![near, exact]), exact);
+    // A hypothesis with fewer inliers never wins, whatever the prior term.
+    let off = Pose { r: s.gt.r, t: s.gt.t + nalgebra::Vector3::new(0.5, 0.0, 0.0) };
+    assert_eq!(run(Some(off), vec![exact, off]), exact);
+}

@@ -14,7 +14,7 @@
 //! (see the ransac anchors report). Collinear or coincident input returns `None`.
 
 use geloc_core::Intrinsics;
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
 
 use crate::pnp::sum_sq_reproj;
 use crate::pose::Pose;
@@ -111,19 +111,19 @@ fn solve_variant(
             al
         })
         .collect();
-    // M^T M accumulated row by row (3m x 3m).
+    // M^T M accumulated row by row (3m x 3m), in a fixed 12 x 12 matrix; for the planar
+    // variant the unused dimensions get a huge diagonal so their eigenvalues are never among
+    // the smallest.
     let dim = 3 * m;
-    let mut mtm = DMatrix::<f64>::zeros(dim, dim);
-    let mut r1 = DVector::<f64>::zeros(dim);
-    let mut r2 = DVector::<f64>::zeros(dim);
+    let mut mtm = SMatrix::<f64, 12, 12>::zeros();
+    let mut r1 = SVector::<f64, 12>::zeros();
+    let mut r2 = SVector::<f64, 12>::zeros();
     for (al, uv) in alphas.iter().zip(pixels) {
         let xn = (uv[0] - k.cx) / k.fx;
         let yn = (uv[1] - k.cy) / k.fy;
         for j in 0..m {
             r1[3 * j] = al[j];
-            r1[3 * j + 1] = 0.0;
             r1[3 * j + 2] = -al[j] * xn;
-            r2[3 * j] = 0.0;
             r2[3 * j + 1] = al[j];
             r2[3 * j + 2] = -al[j] * yn;
         }
@@ -133,11 +133,15 @@ fn solve_variant(
     if !mtm.iter().all(|v| v.is_finite()) {
         return None;
     }
+    let big = 1e6 * (mtm.trace() + 1.0);
+    for d in dim..12 {
+        mtm[(d, d)] = big;
+    }
     let eig = SymmetricEigen::new(mtm);
-    let mut order: Vec<usize> = (0..dim).collect();
+    let mut order: [usize; 12] = std::array::from_fn(|i| i);
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let nv = if planar { 3 } else { 4 };
-    let null: Vec<DVector<f64>> =
+    let null: Vec<SVector<f64, 12>> =
         order.iter().take(nv).map(|&i| eig.eigenvectors.column(i).into_owned()).collect();
 
     // Control-point pairs and their world distances.
@@ -274,7 +278,7 @@ fn gauss_newton_betas(betas: &mut [f64; 4], nv: usize, dv: &[[Vector3<f64>; 4]],
 /// Camera-frame points from betas, sign fixed to positive depth, then absolute orientation.
 fn pose_from_betas(
     betas: &[f64],
-    null: &[DVector<f64>],
+    null: &[SVector<f64, 12>],
     alphas: &[[f64; 4]],
     m: usize,
     points: &[[f64; 3]],

@@ -76,11 +76,13 @@ pub struct RefineConfig {
     pub loss: Loss,
     /// Stop when the step norm falls below this. Default 1e-10.
     pub step_tol: f64,
+    /// Stop when an accepted step lowers the cost by less than this fraction. Default 1e-10.
+    pub rel_tol: f64,
 }
 
 impl Default for RefineConfig {
     fn default() -> Self {
-        Self { max_iterations: 25, loss: Loss::Squared, step_tol: 1e-10 }
+        Self { max_iterations: 25, loss: Loss::Squared, step_tol: 1e-10, rel_tol: 1e-10 }
     }
 }
 
@@ -148,7 +150,7 @@ pub fn refine(
             let rel = (cur - c) / cur.max(1e-300);
             (pose, cur, jtj, jtr) = (cand, c, cj, cr);
             lambda = (lambda * 0.1).max(1e-12);
-            if step.norm() < cfg.step_tol || rel < 1e-10 {
+            if step.norm() < cfg.step_tol || rel < cfg.rel_tol {
                 break;
             }
         } else {

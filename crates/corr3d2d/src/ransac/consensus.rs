@@ -4,10 +4,12 @@
 //! reprojection error is below the threshold (strict `<`, compared squared). The paper score is
 //! `N_inliers + beta * exp(-||[R|t] - P_reg||_F / tau)` (prior term 0 without a prior); the
 //! MSAC cost is `sum min(e^2, thr^2)` (a point behind the camera costs `thr^2`).
+//!
+//! The correspondences are copied once into structure-of-arrays form so the scoring loop is
+//! branch-free and vectorises; every score, count and mask uses that one kernel, so they agree
+//! exactly on borderline points.
 
-use nalgebra::Vector3;
-
-use crate::pose::{reproj_err2, Pose};
+use crate::pose::Pose;
 use crate::ransac::estimator::Data;
 
 /// Inlier count and MSAC cost of one hypothesis.
@@ -22,69 +24,125 @@ pub struct Support {
 }
 
 /// Scores hypotheses.
-#[derive(Debug, Clone, Copy)]
-pub struct Consensus<'a> {
-    data: Data<'a>,
-    weights: &'a [f64],
+#[derive(Debug, Clone)]
+pub struct Consensus {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    zs: Vec<f64>,
+    us: Vec<f64>,
+    vs: Vec<f64>,
+    ws: Vec<f64>,
+    k: [f64; 4],
     thr2: f64,
     prior: Option<Pose>,
     beta: f64,
     tau: f64,
 }
 
-impl<'a> Consensus<'a> {
+/// Points per block between bail-out checks.
+const BLOCK: usize = 64;
+
+impl Consensus {
     /// Threshold in pixels; `beta`, `tau` and `prior` define the paper's prior term.
     pub fn new(
-        data: Data<'a>,
-        weights: &'a [f64],
+        data: Data<'_>,
+        weights: &[f64],
         threshold: f64,
         prior: Option<Pose>,
         beta: f64,
         tau: f64,
     ) -> Self {
-        Self { data, weights, thr2: threshold * threshold, prior, beta, tau }
+        let n = data.points.len().min(data.pixels.len());
+        let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
+        Self {
+            xs: col(&|i| data.points[i][0]),
+            ys: col(&|i| data.points[i][1]),
+            zs: col(&|i| data.points[i][2]),
+            us: col(&|i| data.pixels[i][0]),
+            vs: col(&|i| data.pixels[i][1]),
+            ws: col(&|i| weights.get(i).copied().unwrap_or(0.0)),
+            k: [data.k.fx, data.k.fy, data.k.cx, data.k.cy],
+            thr2: threshold * threshold,
+            prior,
+            beta,
+            tau,
+        }
+    }
+
+    /// Squared error (or +inf when not in front of the camera) of `range`, into `out`.
+    #[inline]
+    fn errors(&self, pose: &Pose, start: usize, out: &mut [f64]) {
+        let r = &pose.r;
+        let (t0, t1, t2) = (pose.t[0], pose.t[1], pose.t[2]);
+        let [fx, fy, cx, cy] = self.k;
+        let end = start + out.len();
+        let (xs, ys, zs) = (&self.xs[start..end], &self.ys[start..end], &self.zs[start..end]);
+        let (us, vs) = (&self.us[start..end], &self.vs[start..end]);
+        for i in 0..out.len() {
+            let (x, y, z) = (xs[i], ys[i], zs[i]);
+            let px = r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t0;
+            let py = r[(1, 0)] * x + r[(1, 1)] * y + r[(1, 2)] * z + t1;
+            let pz = r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t2;
+            let iz = 1.0 / pz;
+            let du = fx * px * iz + cx - us[i];
+            let dv = fy * py * iz + cy - vs[i];
+            let e = du * du + dv * dv;
+            out[i] = if pz > 0.0 && e.is_finite() { e } else { f64::INFINITY };
+        }
     }
 
     /// Inlier count, MSAC cost and inlier weight mass of `pose`.
     pub fn support(&self, pose: &Pose) -> Support {
+        self.support_at_least(pose, 0).unwrap_or(Support {
+            num_inliers: 0,
+            msac: f64::INFINITY,
+            inlier_weight: 0.0,
+        })
+    }
+
+    /// As [`Consensus::support`], but `None` once the hypothesis provably cannot reach
+    /// `min_inliers` inliers (inliers so far + points left < `min_inliers`, checked every 64
+    /// points). Exact: a `Some` result equals [`Consensus::support`].
+    pub fn support_at_least(&self, pose: &Pose, min_inliers: usize) -> Option<Support> {
+        let n = self.xs.len();
         let mut s = Support { num_inliers: 0, msac: 0.0, inlier_weight: 0.0 };
-        for (i, (x, uv)) in self.data.points.iter().zip(self.data.pixels).enumerate() {
-            match reproj_err2(pose, self.data.k, &Vector3::from(*x), uv) {
-                Some(e) if e < self.thr2 => {
-                    s.num_inliers += 1;
-                    s.msac += e;
-                    s.inlier_weight += self.weights.get(i).copied().unwrap_or(0.0);
-                }
-                _ => s.msac += self.thr2,
+        let mut buf = [0.0; BLOCK];
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            self.errors(pose, start, &mut buf[..len]);
+            for (e, w) in buf[..len].iter().zip(&self.ws[start..start + len]) {
+                let inl = *e < self.thr2;
+                s.num_inliers += usize::from(inl);
+                s.msac += if inl { *e } else { self.thr2 };
+                s.inlier_weight += if inl { *w } else { 0.0 };
+            }
+            start += len;
+            if s.num_inliers + (n - start) < min_inliers {
+                return None;
             }
         }
-        s
+        Some(s)
     }
 
     /// Inlier count only (the paper's loop).
     pub fn count_inliers(&self, pose: &Pose) -> usize {
-        self.data
-            .points
-            .iter()
-            .zip(self.data.pixels)
-            .filter(|(x, uv)| {
-                reproj_err2(pose, self.data.k, &Vector3::from(**x), uv)
-                    .is_some_and(|e| e < self.thr2)
-            })
-            .count()
+        self.support(pose).num_inliers
     }
 
     /// The inlier mask of `pose`.
     pub fn inlier_mask(&self, pose: &Pose) -> Vec<bool> {
-        self.data
-            .points
-            .iter()
-            .zip(self.data.pixels)
-            .map(|(x, uv)| {
-                reproj_err2(pose, self.data.k, &Vector3::from(*x), uv)
-                    .is_some_and(|e| e < self.thr2)
-            })
-            .collect()
+        let n = self.xs.len();
+        let mut mask = Vec::with_capacity(n);
+        let mut buf = [0.0; BLOCK];
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            self.errors(pose, start, &mut buf[..len]);
+            mask.extend(buf[..len].iter().map(|e| *e < self.thr2));
+            start += len;
+        }
+        mask
     }
 
     /// The prior term `beta * exp(-||[R|t] - P_reg||_F / tau)` (0 without a prior).

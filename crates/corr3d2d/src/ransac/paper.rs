@@ -35,7 +35,7 @@ pub(crate) fn run(
 /// The loop of algorithm 1 with an explicit sample source (used to feed fixed index sets).
 pub fn run_with<E: Estimator>(
     cfg: &RansacConfig,
-    cons: &Consensus<'_>,
+    cons: &Consensus,
     est: &mut E,
     mut next_sample: impl FnMut(&mut SplitMix64, &mut [usize]) -> bool,
     seed: u64,
@@ -53,7 +53,15 @@ pub fn run_with<E: Estimator>(
             if !cand.is_finite() {
                 continue;
             }
-            let score = cons.paper_score(cand, cons.count_inliers(cand));
+            // The prior term is known before counting, so counting can stop as soon as the
+            // candidate provably cannot score strictly higher than the best (exact).
+            let prior = cons.prior_term(cand);
+            let need = match &best {
+                Some((b, _)) if *b - prior >= 0.0 => (*b - prior).floor() as usize + 1,
+                _ => 0,
+            };
+            let Some(sup) = cons.support_at_least(cand, need) else { continue };
+            let score = sup.num_inliers as f64 + prior;
             if best.as_ref().is_none_or(|(b, _)| score > *b) {
                 best = Some((score, *cand));
             }

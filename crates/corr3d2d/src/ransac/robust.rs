@@ -9,13 +9,14 @@
 //!    `prosac` is set.
 //! 3. **Selection**: more inliers wins; equal counts go to the lower MSAC cost (PoseLib,
 //!    COLMAP), not to the prior term (which, with beta = 0.5, only ever breaks ties).
-//! 4. **Local optimisation**: whenever the best hypothesis improves, LM with a truncated loss
-//!    at the threshold over all points (PoseLib's LO), kept if it is better by the rule above.
+//! 4. **Local optimisation**: whenever the best hypothesis improves and has more than
+//!    chance-level support (>= max(2k, n/50) inliers), LM with a truncated loss at the
+//!    threshold over all points (PoseLib's LO), kept if it is better by the rule above.
 //!    The best minimal hypothesis alone is ~10x less accurate (anchors 2.4).
 //! 5. **Prior as a hypothesis**: when the loop ran all its iterations without reaching the
 //!    confidence (a hard problem), the prior is refined with a coarse-to-fine truncated-loss LM
-//!    (thresholds 32, 16, 8, 4, 2, 1 times `threshold_px`) and competes like any other
-//!    hypothesis. A 1-5 deg prior puts inliers 8-40 px away, outside a 2 px consensus, so
+//!    (thresholds 32, 16, 8, 4, 2, 1 times `threshold_px`, the first four on every 4th
+//!    correspondence) and competes like any other hypothesis. A 1-5 deg prior puts inliers 8-40 px away, outside a 2 px consensus, so
 //!    scoring it as is (PoseLib `initial_pose`) helps little; the graduated refinement pulls
 //!    it in. A bad prior just loses.
 //! 6. **Early stop**: after `min_iterations`, stop when a clean sample has been drawn with
@@ -71,11 +72,16 @@ pub(crate) fn run(
     } else {
         Box::new(PlanarSafeEstimator::new(data, cfg.sample_size))
     };
+    // LO precision matters little (the final refit follows): a looser relative tolerance.
     let lo_cfg = RefineConfig {
         max_iterations: 25,
         loss: Loss::Truncated { threshold: cfg.threshold_px },
+        rel_tol: 1e-6,
         ..RefineConfig::default()
     };
+    // LO on hypotheses with chance-level support is wasted work (a random pose collects a few
+    // outliers); a hypothesis from a clean sample has far more.
+    let lo_min_support = (2 * cfg.sample_size).max(input.points.len() / 50);
     let lo = |pose: &Pose| refine(pose, &input.k, input.points, input.pixels, None, &lo_cfg).0;
 
     let mut best: Option<Best> = None;
@@ -83,7 +89,8 @@ pub(crate) fn run(
         if !pose.is_finite() {
             return false;
         }
-        let sup = cons.support(&pose);
+        let need = best.as_ref().map_or(0, |b| b.sup.num_inliers);
+        let Some(sup) = cons.support_at_least(&pose, need) else { return false };
         if better(&sup, best.as_ref()) {
             *best = Some(Best { pose, sup });
             true
@@ -103,7 +110,10 @@ pub(crate) fn run(
         if sampler.sample(&mut rng, &mut sample) {
             est.estimate(&sample, &mut cands);
             for cand in &cands {
-                if consider(*cand, &mut best) && cfg.local_optimisation {
+                if consider(*cand, &mut best)
+                    && cfg.local_optimisation
+                    && best.as_ref().is_some_and(|b| b.sup.num_inliers >= lo_min_support)
+                {
                     let refined = lo(cand);
                     consider(refined, &mut best);
                 }
@@ -125,14 +135,18 @@ pub(crate) fn run(
 
     if cfg.prior_hypothesis && stop == StopReason::MaxIterations {
         if let Some(p) = prior {
+            // Coarse stages on every 4th correspondence (a fixed subset), fine ones on all.
+            let sub: Vec<usize> = (0..input.points.len()).step_by(4).collect();
             let mut pose = p;
             for f in [32.0, 16.0, 8.0, 4.0, 2.0, 1.0] {
                 let c = RefineConfig {
-                    max_iterations: 8,
+                    max_iterations: 5,
                     loss: Loss::Truncated { threshold: f * cfg.threshold_px },
+                    rel_tol: 1e-6,
                     ..RefineConfig::default()
                 };
-                pose = refine(&pose, &input.k, input.points, input.pixels, None, &c).0;
+                let idx = (f > 2.0).then_some(sub.as_slice());
+                pose = refine(&pose, &input.k, input.points, input.pixels, idx, &c).0;
             }
             consider(p, &mut best);
             consider(pose, &mut best);
