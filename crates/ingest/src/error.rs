@@ -184,3 +184,41 @@ impl<T> WithPath<T> for Result<T, ErrorKind> {
         self.map_err(|kind| FormatError::new(path, format, kind))
     }
 }
+
+/// Runs a third-party decoder, turning a panic inside it into [`ErrorKind::Decode`].
+///
+/// Some decoders assert on malformed input (the `exr` crate's sample reader was seen doing so
+/// on mutated files), and this crate's contract is to never panic on hostile bytes. This only
+/// helps with `panic = "unwind"` (the workspace default); the decoder's state is dropped.
+pub(crate) fn guarded<T>(
+    codec: &'static str,
+    f: impl FnOnce() -> Result<T, ErrorKind>,
+) -> Result<T, ErrorKind> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_owned());
+            Err(ErrorKind::Decode { codec, message: format!("decoder panicked: {msg}") })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guarded_turns_panics_into_decode_errors() {
+        let r: Result<(), ErrorKind> = guarded("X", || panic!("line should have been filtered"));
+        let e = r.unwrap_err();
+        assert!(matches!(e, ErrorKind::Decode { codec: "X", .. }));
+        assert!(e.to_string().contains("line should have been filtered"), "{e}");
+        assert_eq!(guarded("X", || Ok(5)).unwrap(), 5);
+        let e = FormatError::new("/d/f.exr", Format::Exr, e);
+        assert!(e.to_string().starts_with("/d/f.exr: EXR: X decode error"), "{e}");
+    }
+}

@@ -13,7 +13,7 @@ use exr::prelude::{
 };
 use half::f16;
 
-use crate::error::{ErrorKind, Format, FormatError, WithPath};
+use crate::error::{guarded, ErrorKind, Format, FormatError, WithPath};
 use crate::limits::{read_file, Limits};
 
 /// A single-channel float image, row-major.
@@ -33,8 +33,12 @@ pub struct ExrDepth {
 
 const PREFERRED: [&str; 4] = ["Y", "Z", "depth", "R"];
 
-/// Decodes EXR bytes.
+/// Decodes EXR bytes (panics inside the `exr` crate are reported as decode errors).
 pub fn decode_exr_depth(bytes: &[u8], limits: &Limits) -> Result<ExrDepth, ErrorKind> {
+    guarded("EXR", || decode_unguarded(bytes, limits))
+}
+
+fn decode_unguarded(bytes: &[u8], limits: &Limits) -> Result<ExrDepth, ErrorKind> {
     if bytes.len() < 4 || bytes[..4] != [0x76, 0x2f, 0x31, 0x01] {
         let found = String::from_utf8_lossy(&bytes[..bytes.len().min(4)]).into_owned();
         return Err(ErrorKind::BadMagic { expected: "EXR magic 76 2f 31 01", found });

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use hdf5_reader::{Hdf5File, OpenOptions};
 
-use crate::error::{ErrorKind, Format, FormatError};
+use crate::error::{guarded, ErrorKind, Format, FormatError, WithPath};
 use crate::limits::Limits;
 
 /// A 2D float32 array read from HDF5, row-major.
@@ -36,8 +36,15 @@ fn open(path: &Path, limits: &Limits) -> Result<Hdf5File, FormatError> {
     Hdf5File::open_with_options(path, opts).map_err(|e| err(ErrorKind::decode("HDF5", e)))
 }
 
-/// Reads the 2D float dataset `name` (f32 or f64 storage, returned as f32).
+/// Reads the 2D float dataset `name` (f32 or f64 storage, returned as f32). A panic inside
+/// the HDF5 crate is reported as a decode error.
 pub fn read_f32_2d(path: &Path, name: &str, limits: &Limits) -> Result<H5Array2, FormatError> {
+    // Inner errors all carry this path and format, so unwrapping the kind is lossless.
+    guarded("HDF5", || read_unguarded(path, name, limits).map_err(|e| e.kind))
+        .with_path(path, Format::Hdf5)
+}
+
+fn read_unguarded(path: &Path, name: &str, limits: &Limits) -> Result<H5Array2, FormatError> {
     let err = |k| FormatError::new(path, Format::Hdf5, k);
     let file = open(path, limits)?;
     let ds = file.dataset(name).map_err(|e| err(ErrorKind::decode("HDF5", e)))?;

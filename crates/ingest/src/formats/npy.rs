@@ -282,30 +282,39 @@ impl NpyArray {
         self.len() == 0
     }
 
-    /// Storage element index of each element in C (row-major) order.
-    fn c_order(&self) -> Vec<usize> {
+    /// Calls `f` with the storage element index of each element, in C (row-major) order,
+    /// without materialising an index table.
+    fn for_each_c_order(
+        &self,
+        mut f: impl FnMut(usize) -> Result<(), ErrorKind>,
+    ) -> Result<(), ErrorKind> {
         let n = self.len();
         if !self.fortran_order || self.shape.len() < 2 {
-            return (0..n).collect();
+            return (0..n).try_for_each(f);
         }
-        let mut out = Vec::with_capacity(n);
+        // Fortran strides (in elements): 1, d0, d0*d1, ...
+        let mut strides = Vec::with_capacity(self.shape.len());
+        let mut acc = 1usize;
+        for d in &self.shape {
+            strides.push(acc);
+            acc = acc.saturating_mul(*d);
+        }
         let mut idx = vec![0usize; self.shape.len()];
+        let mut off = 0usize;
         for _ in 0..n {
-            let (mut off, mut stride) = (0, 1);
-            for (i, d) in idx.iter().zip(&self.shape) {
-                off += i * stride;
-                stride *= d;
-            }
-            out.push(off);
+            f(off)?;
+            // Increment the C-order multi-index (last axis fastest), updating the offset.
             for k in (0..idx.len()).rev() {
                 idx[k] += 1;
+                off += strides[k];
                 if idx[k] < self.shape[k] {
                     break;
                 }
+                off -= strides[k] * idx[k];
                 idx[k] = 0;
             }
         }
-        out
+        Ok(())
     }
 
     fn scalar(&self) -> Result<Scalar, ErrorKind> {
@@ -324,16 +333,17 @@ impl NpyArray {
         stride: usize,
         f: impl Fn(Scalar, &[u8]) -> Option<T>,
     ) -> Result<Vec<T>, ErrorKind> {
-        self.c_order()
-            .into_iter()
-            .map(|i| {
-                let o = i * stride + base;
-                self.data
-                    .get(o..o + s.size)
-                    .and_then(|b| f(s, b))
-                    .ok_or_else(|| ErrorKind::Invalid(format!("dtype {:?} is not numeric", s.kind)))
-            })
-            .collect()
+        let mut out = Vec::with_capacity(self.len());
+        self.for_each_c_order(|i| {
+            let o = i * stride + base;
+            let v =
+                self.data.get(o..o + s.size).and_then(|b| f(s, b)).ok_or_else(|| {
+                    ErrorKind::Invalid(format!("dtype {:?} is not numeric", s.kind))
+                })?;
+            out.push(v);
+            Ok(())
+        })?;
+        Ok(out)
     }
 
     /// Numeric values as f64, in C order (Fortran arrays are transposed logically).
