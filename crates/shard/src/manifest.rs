@@ -20,7 +20,6 @@ pub const MAX_MANIFEST_BYTES: u64 = 256 << 20;
 
 /// One shard's entry in the manifest.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct ManifestShard {
     /// File name relative to the manifest's directory.
     pub file: String,
@@ -36,7 +35,6 @@ pub struct ManifestShard {
 
 /// The manifest of a shard set.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Manifest {
     /// Always [`MANIFEST_FORMAT`].
     pub format: String,

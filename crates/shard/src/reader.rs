@@ -396,8 +396,7 @@ fn check_layout(path: &Path, b: &[u8], limits: &Limits) -> Result<(Header, Foote
     let header = Header::new(schema_len);
     let ok = le_u32(b, 12) == Some(64)
         && le_u64(b, 24) == Some(64)
-        && le_u64(b, 40) == Some(header.data_offset)
-        && le_u64(b, 48) == Some(0);
+        && le_u64(b, 40) == Some(header.data_offset);
     if !ok {
         return Err(malformed("header fields inconsistent".into()));
     }

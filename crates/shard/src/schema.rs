@@ -81,7 +81,6 @@ pub enum Compression {
 
 /// One field of the schema.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct FieldSpec {
     /// Field name, 1-64 bytes of `[A-Za-z0-9_.-]`.
     pub name: String,
@@ -124,7 +123,6 @@ impl FieldSpec {
 
 /// The schema: a name for the kind of data and the ordered fields of every record.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Schema {
     /// Free text naming the kind of data, e.g. `geloc-views`.
     pub name: String,

@@ -177,3 +177,37 @@ fn version_and_magic_are_checked_first() {
     assert!(matches!(open(&m), Err(ShardError::NotAShard { .. })));
     assert!(matches!(open(b"hello world, not a shard at all"), Err(ShardError::NotAShard { .. })));
 }
+
+/// Recompute the header checksum and the metadata digest after editing the header.
+fn reseal_header(b: &mut [u8]) {
+    use xxhash_rust::xxh3::{xxh3_64, Xxh3};
+    let h = xxh3_64(&b[..56]);
+    b[56..64].copy_from_slice(&h.to_le_bytes());
+    let n = b.len();
+    let data_offset = u64::from_le_bytes(b[40..48].try_into().unwrap()) as usize;
+    let index_offset = u64::from_le_bytes(b[n - 56..n - 48].try_into().unwrap()) as usize;
+    let mut d = Xxh3::new();
+    d.update(&b[..data_offset]);
+    d.update(&b[index_offset..n - 16]);
+    let x = d.digest();
+    b[n - 16..n - 8].copy_from_slice(&x.to_le_bytes());
+}
+
+#[test]
+fn version_policy_minor_accepted_unknown_flag_refused() {
+    let g = golden_bytes();
+    let mut newer = g.clone();
+    newer[10] = 7; // minor 1.7
+    newer[48] = 0xaa; // a 1.7 meaning for `reserved`
+    reseal_header(&mut newer);
+    let r = open(&newer).unwrap();
+    assert_eq!((r.header().major, r.header().minor), (1, 7));
+    assert_eq!(r.get_owned(1).unwrap(), golden_records(&golden_schema())[1]);
+    let mut flagged = g.clone();
+    flagged[16] = 1;
+    reseal_header(&mut flagged);
+    assert!(matches!(open(&flagged), Err(ShardError::UnsupportedFlags { flags: 1, .. })));
+    let mut unresealed = g.clone();
+    unresealed[10] = 7;
+    assert!(matches!(open(&unresealed), Err(ShardError::MetadataChecksumMismatch { .. })));
+}
