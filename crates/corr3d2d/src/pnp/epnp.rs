@@ -260,7 +260,11 @@ fn gauss_newton_betas(betas: &mut [f64; 4], nv: usize, dv: &[[Vector3<f64>; 4]],
     };
     let (mut rows, mut r) = ([[0.0; 6]; 6], [0.0; 6]);
     let mut cur = residuals(betas, &mut rows, &mut r);
+    let scale: f64 = d2.iter().map(|d| d * d).sum();
     for _ in 0..5 {
+        if cur <= 1e-28 * scale {
+            return; // converged to rounding level
+        }
         let Some(step) = least_squares(&rows[..dv.len()], &r[..dv.len()], nv) else { return };
         let mut cand = *betas;
         for kk in 0..nv {

@@ -53,7 +53,9 @@ pub trait Sampler {
 #[derive(Debug, Clone)]
 pub struct WeightedSampler {
     cdf: Vec<f64>,
-    logw: Vec<f64>,
+    weights: Vec<f64>,
+    /// `ln w`, computed on the first Gumbel fallback only (n logarithms are not free).
+    logw: Option<Vec<f64>>,
 }
 
 impl WeightedSampler {
@@ -70,9 +72,7 @@ impl WeightedSampler {
         if acc > 0.0 {
             cdf.iter_mut().for_each(|c| *c /= acc);
         }
-        let logw =
-            weights.iter().map(|&w| if w > 0.0 { w.ln() } else { f64::NEG_INFINITY }).collect();
-        Self { cdf, logw }
+        Self { cdf, weights: weights.to_vec(), logw: None }
     }
 }
 
@@ -101,8 +101,11 @@ impl Sampler for WeightedSampler {
             return true;
         }
         // Gumbel-top-k fallback.
-        let mut keys: Vec<(f64, usize)> = self
-            .logw
+        let weights = &self.weights;
+        let logw = self.logw.get_or_insert_with(|| {
+            weights.iter().map(|&w| if w > 0.0 { w.ln() } else { f64::NEG_INFINITY }).collect()
+        });
+        let mut keys: Vec<(f64, usize)> = logw
             .iter()
             .enumerate()
             .map(|(i, &lw)| {
