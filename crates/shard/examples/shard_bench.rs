@@ -4,6 +4,9 @@
 //!   of pseudo-random data (generated before timing) as a shard set with fsync; prints
 //!   `write_seconds=<s> bytes=<total file bytes>` (a trailing `nofsync` skips fsync, to
 //!   separate CPU from device time when profiling).
+//! * `shard_bench rawwrite SRC DST`: the floor of any write(2)-based writer: loads the shard
+//!   files of SRC into memory, then writes them to DST in 64 KiB `write` calls and fsyncs;
+//!   prints `rawwrite_seconds=<s>`.
 //! * `shard_bench read DIR RUNS SEED`: reads every record of the set in a shuffled order,
 //!   alternately through `ShardSet::get` (mmap, xxh3 verified, field decoded) and through
 //!   plain `pread` of the same byte ranges; prints the median seconds of each.
@@ -40,10 +43,34 @@ fn write(dir: &str, records: u64, size: usize, fsync: bool) -> Res<()> {
     for r in &recs {
         w.push(r)?;
     }
+    let pushed = t.elapsed().as_secs_f64();
     let m = w.finish()?;
     let secs = t.elapsed().as_secs_f64();
     let total: u64 = m.shards.iter().map(|s| s.bytes).sum();
-    println!("write_seconds={secs:.6} bytes={total}");
+    println!("write_seconds={secs:.6} bytes={total} push_seconds={pushed:.6}");
+    Ok(())
+}
+
+fn rawwrite(src: &str, dst: &str) -> Res<()> {
+    use std::io::Write;
+    let mut files = Vec::new();
+    for e in std::fs::read_dir(src)? {
+        let p = e?.path();
+        if p.extension().is_some_and(|x| x == "gshd") {
+            files.push((p.file_name().ok_or("name")?.to_owned(), std::fs::read(&p)?));
+        }
+    }
+    files.sort();
+    std::fs::create_dir_all(dst)?;
+    let t = Instant::now();
+    for (name, bytes) in &files {
+        let mut f = std::fs::File::create(std::path::Path::new(dst).join(name))?;
+        for chunk in bytes.chunks(64 << 10) {
+            f.write_all(chunk)?;
+        }
+        f.sync_all()?;
+    }
+    println!("rawwrite_seconds={:.6}", t.elapsed().as_secs_f64());
     Ok(())
 }
 
@@ -101,6 +128,7 @@ fn main() -> Res<()> {
     match a.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
         ["write", dir, n, size] => write(dir, n.parse()?, size.parse()?, true),
         ["write", dir, n, size, "nofsync"] => write(dir, n.parse()?, size.parse()?, false),
+        ["rawwrite", src, dst] => rawwrite(src, dst),
         ["read", dir, runs, seed] => read(dir, runs.parse()?, seed.parse()?),
         _ => Err("usage: shard_bench write DIR RECORDS BYTES | read DIR RUNS SEED".into()),
     }

@@ -85,7 +85,7 @@ impl ShardWriter {
         let mut w = ShardWriter {
             final_path: path.to_path_buf(),
             tmp_path,
-            out: Some(BufWriter::with_capacity(16 << 10, file)),
+            out: Some(BufWriter::with_capacity(256 << 10, file)),
             schema: schema.clone(),
             limits,
             meta: Xxh3::new(),

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use geloc_shard::{ReadOptions, ShardReader, ShardSet, MANIFEST_NAME};
 
 const BIN: &str = env!("CARGO_BIN_EXE_geloc-shard-sample");
-// ~100 KB records, ~1 MB shards: larger than the writer's 16 KiB buffer, so a shard in
+// ~100 KB records, ~1 MB shards: larger than the writer's 256 KiB buffer, so a shard in
 // progress is visible on disk as a growing `.tmp`.
 const ARGS: [&str; 6] = ["--records", "40", "--rgb-bytes", "100000", "--target-bytes", "1000000"];
 
