@@ -19,6 +19,7 @@ pub mod adapters;
 pub mod error;
 pub mod formats;
 pub mod limits;
+pub mod store;
 
 pub use adapter::{Adapter, AdapterError, RawView, Registry};
 pub use error::{ErrorKind, Format, FormatError};

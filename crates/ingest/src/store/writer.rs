@@ -1,0 +1,359 @@
+//! Writing a view store: [`encode_view`] turns a [`RawView`] into a record (pure, run in
+//! parallel by the ingest driver), and [`ViewStoreWriter`] appends records in store order
+//! to a [`ShardSetWriter`], keeps the scene index, resumes after a crash and writes
+//! `store.json` followed by the shard set's `manifest.json` (the commit point).
+
+use std::path::{Path, PathBuf};
+
+use geloc_shard::{
+    shard_file_name, OwnedRecord, ReadOptions, RecordBuilder, SetOptions, ShardReader,
+    ShardSetWriter,
+};
+use serde::{Deserialize, Serialize};
+
+use super::rgb::{decode_rgb8, encode_jpeg, RgbEncoding, RgbPolicy};
+use super::{
+    depth_source_code, view_key, view_schema, xxh3_hex, SceneEntry, StoreError, StoreMeta,
+    SHARD_PREFIX, STORE_META_NAME,
+};
+use crate::adapter::{DepthSource, RawView};
+use crate::formats::image_size::image_dimensions;
+
+/// Options of a [`ViewStoreWriter`] that change the store's bytes (part of the config hash).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoreOptions {
+    /// Roll over to a new shard when the record bytes would pass this.
+    pub target_shard_bytes: u64,
+    /// What to do with the adapter's image bytes.
+    pub rgb: RgbPolicy,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        StoreOptions { target_shard_bytes: 256 << 20, rgb: RgbPolicy::Source }
+    }
+}
+
+/// A view encoded as a store record, ready to push.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EncodedView {
+    /// Adapter name.
+    pub dataset: String,
+    /// Scene id.
+    pub scene: String,
+    /// Frame id.
+    pub frame_id: String,
+    /// The record.
+    pub record: OwnedRecord,
+}
+
+/// Why a view could not be encoded (the driver turns it into a counted skip).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{reason}: {detail}")]
+pub struct EncodeError {
+    /// Machine-readable reason (`rgb_size_mismatch`, `depth_size_mismatch`, ...).
+    pub reason: &'static str,
+    /// What is wrong.
+    pub detail: String,
+}
+
+fn enc_err(reason: &'static str, detail: String) -> EncodeError {
+    EncodeError { reason, detail }
+}
+
+/// `path` relative to `root` when it is under it (stores do not depend on where the raw
+/// data lives), else as given; `/` separators.
+pub fn relative_source(path: &Path, root: &Path) -> String {
+    let p = path.strip_prefix(root).unwrap_or(path);
+    p.components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+/// Encode one view. `params` is the manifest's preprocessing table (JSON), recorded in every
+/// record's `preprocessing` field; `root` makes `source` relative.
+pub fn encode_view(
+    view: &RawView,
+    root: &Path,
+    policy: RgbPolicy,
+    params: &serde_json::Value,
+) -> Result<EncodedView, EncodeError> {
+    if view.scene.is_empty() || view.frame_id.is_empty() {
+        return Err(enc_err("empty_id", "scene and frame id must be non-empty".into()));
+    }
+    let key = view_key(view.dataset, &view.scene, &view.frame_id);
+    if key.len() > geloc_shard::schema::MAX_KEY_BYTES {
+        return Err(enc_err("key_too_long", format!("key is {} bytes", key.len())));
+    }
+    let (_, hw, hh) = image_dimensions(&view.rgb.bytes)
+        .map_err(|e| enc_err("bad_image", e.to_string()))?;
+    if (hw, hh) != (view.width, view.height) {
+        let d = format!("image is {hw}x{hh}, the view says {}x{}", view.width, view.height);
+        return Err(enc_err("rgb_size_mismatch", d));
+    }
+    let source_enc = RgbEncoding::from_source(view.rgb.encoding);
+    let (rgb, enc, rgb_op) = match (policy, source_enc) {
+        (RgbPolicy::JpegFromPng { quality }, RgbEncoding::Png) => {
+            let max = u64::from(view.width) * u64::from(view.height);
+            let img = decode_rgb8(&view.rgb.bytes, RgbEncoding::Png, max)
+                .map_err(|d| enc_err("bad_image", d))?;
+            let jpg = encode_jpeg(&img, quality).map_err(|d| enc_err("jpeg_encode", d))?;
+            (jpg, RgbEncoding::Jpeg, format!("jpeg_q{quality}_from_png"))
+        }
+        _ => (view.rgb.bytes.clone(), source_enc, "source".to_owned()),
+    };
+    let (dshape, ddata): ([u32; 2], &[f32]) = match &view.depth {
+        Some(d) => {
+            if (d.width(), d.height()) != (view.width as usize, view.height as usize) {
+                let m = format!(
+                    "depth is {}x{}, image is {}x{}",
+                    d.width(),
+                    d.height(),
+                    view.width,
+                    view.height
+                );
+                return Err(enc_err("depth_size_mismatch", m));
+            }
+            if view.depth_source == DepthSource::None {
+                return Err(enc_err("depth_source_mismatch", "depth given with source none".into()));
+            }
+            if let Some(bad) = d.data().iter().find(|v| !v.is_finite() || **v < 0.0) {
+                return Err(enc_err("invalid_depth", format!("depth value {bad}")));
+            }
+            ([view.height, view.width], d.data())
+        }
+        None => {
+            if view.depth_source != DepthSource::None {
+                let m = format!("no depth but source {:?}", view.depth_source);
+                return Err(enc_err("depth_source_mismatch", m));
+            }
+            ([0, 0], &[])
+        }
+    };
+    let k = view.intrinsics;
+    k.validate().map_err(|e| enc_err("invalid_intrinsics", e.to_string()))?;
+    let m = view.world_from_cam.matrix4();
+    let mut pose = [0.0f64; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            pose[r * 4 + c] = m[(r, c)];
+        }
+    }
+    if !pose.iter().all(|v| v.is_finite()) {
+        return Err(enc_err("invalid_pose", "non-finite world_from_cam".into()));
+    }
+    let pre = serde_json::json!({ "rgb": rgb_op, "params": params }).to_string();
+    let schema = view_schema();
+    let built = (|| {
+        let mut b = RecordBuilder::new(&schema, key.clone());
+        b.utf8("dataset", view.dataset)?
+            .utf8("scene", &view.scene)?
+            .utf8("frame_id", &view.frame_id)?
+            .bytes("rgb", &rgb)?
+            .utf8("rgb_encoding", enc.name())?
+            .array("width", &[], &[view.width])?
+            .array("height", &[], &[view.height])?
+            .array("depth", &dshape, ddata)?
+            .array("intrinsics", &[4], &[k.fx, k.fy, k.cx, k.cy])?
+            .array("world_from_cam", &[16], &pose)?
+            .array("metric", &[], &[u8::from(view.metric)])?
+            .array("has_depth", &[], &[u8::from(view.depth.is_some())])?
+            .array("depth_source", &[], &[depth_source_code(view.depth_source)])?
+            .utf8("source", &relative_source(&view.source, root))?
+            .utf8("preprocessing", &pre)?;
+        b.build()
+    })();
+    let record = built.map_err(|e| enc_err("record", e.to_string()))?;
+    Ok(EncodedView {
+        dataset: view.dataset.to_owned(),
+        scene: view.scene.clone(), frame_id: view.frame_id.clone(), record })
+}
+
+/// What a resumed writer already holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResumePoint {
+    /// Records kept from the earlier run.
+    pub records: u64,
+    /// The scenes of those records (the last may be partial).
+    pub scenes: Vec<SceneEntry>,
+    /// The last kept view's (scene, frame id).
+    pub last: Option<(String, String)>,
+}
+
+/// Appends views to a store directory in store order.
+pub struct ViewStoreWriter {
+    dir: PathBuf,
+    set: ShardSetWriter,
+    scenes: Vec<SceneEntry>,
+    last: Option<(String, String)>,
+    records: u64,
+}
+
+impl std::fmt::Debug for ViewStoreWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ViewStoreWriter")
+            .field("dir", &self.dir)
+            .field("records", &self.records)
+            .finish()
+    }
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+    move |source| StoreError::Io { path: path.to_path_buf(), source }
+}
+
+impl ViewStoreWriter {
+    /// Open `dir` for writing: removes `store.json` and the manifest (the store is
+    /// uncommitted until [`ViewStoreWriter::finish`]) and keeps completed shards of an
+    /// earlier run that verify with the view schema (see [`ViewStoreWriter::resume`]).
+    /// `fsync = false` only in tests.
+    pub fn create(dir: impl AsRef<Path>, opts: &StoreOptions, fsync: bool) -> Result<Self, StoreError> {
+        let dir = dir.as_ref().to_path_buf();
+        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        let meta = dir.join(STORE_META_NAME);
+        match std::fs::remove_file(&meta) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(StoreError::Io { path: meta, source: e }),
+        }
+        let schema = view_schema();
+        let set_opts = SetOptions {
+            prefix: SHARD_PREFIX.to_owned(),
+            target_shard_bytes: opts.target_shard_bytes,
+            fsync,
+            ..SetOptions::default()
+        };
+        let set = ShardSetWriter::create(&dir, &schema, set_opts)?;
+        Ok(ViewStoreWriter { dir, set, scenes: Vec::new(), last: None, records: 0 })
+    }
+
+    /// Records in completed shards kept from an earlier run.
+    pub fn committed_records(&self) -> u64 {
+        self.set.committed_records()
+    }
+
+    /// Accept the kept shards (call before the first push) and rebuild their scene index;
+    /// the caller skips the returned number of views of the store order.
+    pub fn resume(&mut self) -> Result<ResumePoint, StoreError> {
+        let n = self.set.skip_committed()?;
+        let mut seen = 0u64;
+        let mut index = 0usize;
+        while seen < n {
+            let path = self.dir.join(shard_file_name(SHARD_PREFIX, index));
+            let r = ShardReader::open_with(&path, ReadOptions::default())?;
+            for id in 0..r.len() {
+                let rec = r.get(id)?;
+                let scene = rec.field("scene")?.utf8()?.into_owned();
+                let frame = rec.field("frame_id")?.utf8()?.into_owned();
+                self.note(&scene, &frame, rec.key())?;
+            }
+            seen += r.len();
+            index += 1;
+        }
+        Ok(ResumePoint { records: n, scenes: self.scenes.clone(), last: self.last.clone() })
+    }
+
+    fn note(&mut self, scene: &str, frame: &str, key: &str) -> Result<(), StoreError> {
+        if let Some((ls, lf)) = &self.last {
+            let ok = (ls.as_str(), lf.as_str()) < (scene, frame);
+            if !ok {
+                let detail = format!("(scene, frame) must increase; previous was ({ls}, {lf})");
+                return Err(StoreError::Order { key: key.to_owned(), detail });
+            }
+        }
+        match self.scenes.last_mut() {
+            Some(s) if s.name == scene => s.views += 1,
+            _ => self.scenes.push(SceneEntry {
+                name: scene.to_owned(),
+                split: None,
+                first_record: self.records,
+                views: 1,
+            }),
+        }
+        self.last = Some((scene.to_owned(), frame.to_owned()));
+        self.records += 1;
+        Ok(())
+    }
+
+    /// Append a view; scenes must come in increasing order and frames increasing within
+    /// a scene (byte order).
+    pub fn push(&mut self, v: &EncodedView) -> Result<(), StoreError> {
+        if v.record.key != view_key(&v.dataset, &v.scene, &v.frame_id) {
+            let detail = "key does not match its scene and frame id".into();
+            return Err(StoreError::Order { key: v.record.key.clone(), detail });
+        }
+        self.note(&v.scene, &v.frame_id, &v.record.key)?;
+        self.set.push(&v.record)?;
+        Ok(())
+    }
+
+    /// Views pushed or kept so far.
+    pub fn len(&self) -> u64 {
+        self.records
+    }
+
+    /// True when no view was pushed or kept.
+    pub fn is_empty(&self) -> bool {
+        self.records == 0
+    }
+
+    /// The scene index so far.
+    pub fn scenes(&self) -> &[SceneEntry] {
+        &self.scenes
+    }
+
+    /// Finish: fill `meta`'s `views` and `scenes` (splits from `split_of`), write
+    /// `store.json`, then the shard set's manifest (the commit point). Returns the metadata.
+    pub fn finish(
+        self,
+        mut meta: StoreMeta,
+        split_of: impl Fn(&str) -> Option<String>,
+        fsync: bool,
+    ) -> Result<StoreMeta, StoreError> {
+        meta.views = self.records;
+        meta.scenes = self
+            .scenes
+            .into_iter()
+            .map(|mut s| {
+                s.split = split_of(&s.name);
+                s
+            })
+            .collect();
+        let path = self.dir.join(STORE_META_NAME);
+        write_atomic(&path, &meta_json(&meta), fsync)?;
+        self.set.finish()?;
+        Ok(meta)
+    }
+}
+
+/// Pretty JSON of the metadata with a trailing newline, as written to `store.json`.
+pub fn meta_json(meta: &StoreMeta) -> Vec<u8> {
+    let mut v = serde_json::to_vec_pretty(meta).unwrap_or_default();
+    v.push(b'\n');
+    v
+}
+
+/// xxh3 of the canonical (compact, key-sorted) JSON of a configuration value.
+pub fn config_hash(config: &serde_json::Value) -> String {
+    xxh3_hex(config.to_string().as_bytes())
+}
+
+/// Write `bytes` to `path` through a `.tmp` file, fsynced and renamed.
+pub fn write_atomic(path: &Path, bytes: &[u8], fsync: bool) -> Result<(), StoreError> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
+    if fsync {
+        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    if fsync {
+        if let Some(d) = path.parent() {
+            std::fs::File::open(d).and_then(|f| f.sync_all()).map_err(io_err(d))?;
+        }
+    }
+    Ok(())
+}
