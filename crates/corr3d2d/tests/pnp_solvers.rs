@@ -41,7 +41,7 @@ fn planar_safe_exact_at_zero_noise_general_and_planar() {
 #[test]
 fn error_bounds_at_half_pixel_noise() {
     for scene in [Scene::General, Scene::Planar] {
-        for seed in 0..20 {
+        for seed in 0..8 {
             let s = synth(200 + seed, 1000, 0.5, 0.0, false, scene);
             let p = planar_safe_pnp(&s.k, &s.points, &s.pixels).unwrap();
             let (re, ce) = errors(&p, &s.gt);

@@ -5,9 +5,10 @@
 //! `N_inliers + beta * exp(-||[R|t] - P_reg||_F / tau)` (prior term 0 without a prior); the
 //! MSAC cost is `sum min(e^2, thr^2)` (a point behind the camera costs `thr^2`).
 //!
-//! The correspondences are copied once into structure-of-arrays form so the scoring loop is
-//! branch-free and vectorises; every score, count and mask uses that one kernel, so they agree
-//! exactly on borderline points.
+//! The correspondences are copied once into structure-of-arrays form so the scoring loop
+//! vectorises, and the inlier test is division-free (`a^2 + b^2 < thr^2 z^2` with the error
+//! `(a / z, b / z)`); every score, count and mask uses that one kernel, so they agree exactly
+//! on borderline points.
 
 use crate::pose::Pose;
 use crate::ransac::estimator::Data;
@@ -69,9 +70,12 @@ impl Consensus {
         }
     }
 
-    /// Squared error (or +inf when not in front of the camera) of `range`, into `out`.
+    /// Per point of `start..start + out.len()`: the numerators `(a, b)` of the pixel error and
+    /// the depth `z`, with `error = (a / z, b / z)`. The inlier test is division-free:
+    /// `z > 0 && a^2 + b^2 < thr^2 z^2` (this one definition is used by every count, score
+    /// and mask).
     #[inline]
-    fn errors(&self, pose: &Pose, start: usize, out: &mut [f64]) {
+    fn residuals(&self, pose: &Pose, start: usize, out: &mut [[f64; 3]]) {
         let r = &pose.r;
         let (t0, t1, t2) = (pose.t[0], pose.t[1], pose.t[2]);
         let [fx, fy, cx, cy] = self.k;
@@ -83,12 +87,13 @@ impl Consensus {
             let px = r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t0;
             let py = r[(1, 0)] * x + r[(1, 1)] * y + r[(1, 2)] * z + t1;
             let pz = r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t2;
-            let iz = 1.0 / pz;
-            let du = fx * px * iz + cx - us[i];
-            let dv = fy * py * iz + cy - vs[i];
-            let e = du * du + dv * dv;
-            out[i] = if pz > 0.0 && e.is_finite() { e } else { f64::INFINITY };
+            out[i] = [fx * px + (cx - us[i]) * pz, fy * py + (cy - vs[i]) * pz, pz];
         }
+    }
+
+    #[inline]
+    fn is_inlier(&self, q: &[f64; 3]) -> bool {
+        q[2] > 0.0 && q[0] * q[0] + q[1] * q[1] < self.thr2 * q[2] * q[2]
     }
 
     /// Inlier count, MSAC cost and inlier weight mass of `pose`.
@@ -106,16 +111,19 @@ impl Consensus {
     pub fn support_at_least(&self, pose: &Pose, min_inliers: usize) -> Option<Support> {
         let n = self.xs.len();
         let mut s = Support { num_inliers: 0, msac: 0.0, inlier_weight: 0.0 };
-        let mut buf = [0.0; BLOCK];
+        let mut buf = [[0.0; 3]; BLOCK];
         let mut start = 0;
         while start < n {
             let len = BLOCK.min(n - start);
-            self.errors(pose, start, &mut buf[..len]);
-            for (e, w) in buf[..len].iter().zip(&self.ws[start..start + len]) {
-                let inl = *e < self.thr2;
-                s.num_inliers += usize::from(inl);
-                s.msac += if inl { *e } else { self.thr2 };
-                s.inlier_weight += if inl { *w } else { 0.0 };
+            self.residuals(pose, start, &mut buf[..len]);
+            for (q, w) in buf[..len].iter().zip(&self.ws[start..start + len]) {
+                if self.is_inlier(q) {
+                    s.num_inliers += 1;
+                    s.msac += (q[0] * q[0] + q[1] * q[1]) / (q[2] * q[2]);
+                    s.inlier_weight += *w;
+                } else {
+                    s.msac += self.thr2;
+                }
             }
             start += len;
             if s.num_inliers + (n - start) < min_inliers {
@@ -125,21 +133,40 @@ impl Consensus {
         Some(s)
     }
 
-    /// Inlier count only (the paper's loop).
+    /// Inlier count of `pose`, or `None` once it provably cannot reach `min_inliers` (checked
+    /// every 64 points; exact). No division: the paper loop's hot path.
+    pub fn count_at_least(&self, pose: &Pose, min_inliers: usize) -> Option<usize> {
+        let n = self.xs.len();
+        let mut count = 0;
+        let mut buf = [[0.0; 3]; BLOCK];
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            self.residuals(pose, start, &mut buf[..len]);
+            count += buf[..len].iter().filter(|q| self.is_inlier(q)).count();
+            start += len;
+            if count + (n - start) < min_inliers {
+                return None;
+            }
+        }
+        Some(count)
+    }
+
+    /// Inlier count only.
     pub fn count_inliers(&self, pose: &Pose) -> usize {
-        self.support(pose).num_inliers
+        self.count_at_least(pose, 0).unwrap_or(0)
     }
 
     /// The inlier mask of `pose`.
     pub fn inlier_mask(&self, pose: &Pose) -> Vec<bool> {
         let n = self.xs.len();
         let mut mask = Vec::with_capacity(n);
-        let mut buf = [0.0; BLOCK];
+        let mut buf = [[0.0; 3]; BLOCK];
         let mut start = 0;
         while start < n {
             let len = BLOCK.min(n - start);
-            self.errors(pose, start, &mut buf[..len]);
-            mask.extend(buf[..len].iter().map(|e| *e < self.thr2));
+            self.residuals(pose, start, &mut buf[..len]);
+            mask.extend(buf[..len].iter().map(|q| self.is_inlier(q)));
             start += len;
         }
         mask

@@ -60,8 +60,8 @@ pub fn run_with<E: Estimator>(
                 Some((b, _)) if *b - prior >= 0.0 => (*b - prior).floor() as usize + 1,
                 _ => 0,
             };
-            let Some(sup) = cons.support_at_least(cand, need) else { continue };
-            let score = sup.num_inliers as f64 + prior;
+            let Some(count) = cons.count_at_least(cand, need) else { continue };
+            let score = count as f64 + prior;
             if best.as_ref().is_none_or(|(b, _)| score > *b) {
                 best = Some((score, *cand));
             }
