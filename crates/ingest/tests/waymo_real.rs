@@ -59,6 +59,23 @@ fn real_frame_decodes() {
     }
     assert!(f.pose.as_ref().unwrap().matrix().is_some());
     assert!(f.timestamp_micros.unwrap() > 1_000_000_000_000_000);
+    // Laser calibrations: 5 lidars; TOP (1) with 64 non-uniform beam inclinations, the four
+    // short-range lidars with a uniform [min, max] range; all with a 4x4 extrinsic.
+    assert_eq!(ctx.laser_calibrations.len(), 5);
+    let top = ctx.laser_calibrations.iter().find(|l| l.name == Some(1)).unwrap();
+    assert_eq!(top.beam_inclinations.len(), 64);
+    let b = &top.beam_inclinations;
+    assert!(b.windows(2).all(|w| w[0] < w[1]) || b.windows(2).all(|w| w[0] > w[1]), "monotonic");
+    let (lo, hi) = (top.beam_inclination_min.unwrap(), top.beam_inclination_max.unwrap());
+    assert!(b.iter().all(|&x| x >= lo - 1e-6 && x <= hi + 1e-6), "inside [min, max]");
+    for l in &ctx.laser_calibrations {
+        assert!(l.extrinsic.as_ref().unwrap().matrix().is_some());
+        let (lo, hi) = (l.beam_inclination_min.unwrap(), l.beam_inclination_max.unwrap());
+        assert!(lo < hi && lo >= -std::f64::consts::FRAC_PI_2 && hi <= std::f64::consts::FRAC_PI_2);
+    }
+    // Every camera is rolling-shutter, read out left to right.
+    assert!(ctx.camera_calibrations.iter().all(|c| c.rolling_shutter_direction
+        == Some(waymo_proto::RollingShutterReadOutDirection::LeftToRight as i32)));
     // README: the lasers are present but carry no range images, so there is no depth.
     assert!(f.lasers.iter().all(|l| l
         .ri_return1
