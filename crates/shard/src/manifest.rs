@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, ShardError};
-use crate::reader::{ReadOptions, ShardReader};
+use crate::reader::{Batch, ReadOptions, ShardReader};
 use crate::schema::Schema;
 use crate::view::Record;
 
@@ -217,6 +217,30 @@ impl ShardSet {
         })?;
         self.shards[i].get(local)
     }
+    /// Read many records by global id, visiting them in (shard, offset) order; results come
+    /// back in request order. Under [`crate::VerifyPolicy::SkipAndCount`] (set when opening)
+    /// corrupt records are `None` and their global ids are listed in `skipped`.
+    pub fn read_batch(&self, ids: &[u64]) -> Result<Batch<'_>> {
+        let mut order: Vec<usize> = (0..ids.len()).collect();
+        order.sort_by_key(|&i| ids[i]);
+        let mut records: Vec<Option<Record<'_>>> = (0..ids.len()).map(|_| None).collect();
+        let mut skipped = Vec::new();
+        for i in order {
+            let (s, local) = self.locate(ids[i]).ok_or_else(|| ShardError::OutOfRange {
+                path: PathBuf::from(MANIFEST_NAME),
+                id: ids[i],
+                count: self.len(),
+            })?;
+            let shard = &self.shards[s];
+            match shard.read_batch(&[local]) {
+                Ok(mut b) if b.skipped.is_empty() => records[i] = b.records.pop().flatten(),
+                Ok(_) => skipped.push(ids[i]),
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(Batch { records, skipped })
+    }
+
     /// Global id of the record with this key.
     pub fn find_key(&self, key: &str) -> Option<u64> {
         self.shards

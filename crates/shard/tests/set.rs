@@ -158,6 +158,18 @@ fn verify_manifest_names_bad_shard_and_record() {
     assert_eq!(batch.skipped, vec![2]);
     assert!(batch.records[1].is_none() && batch.records[0].is_some() && batch.records[2].is_some());
     assert_eq!(r.skipped_count(), 1);
+    let set = ShardSet::open(d.path().join(MANIFEST_NAME), opts).unwrap();
+    let g = m.shards[1].first_record + 2;
+    let batch = set.read_batch(&[g + 1, 0, g, 24]).unwrap();
+    assert_eq!(batch.skipped, vec![g]);
+    let keys: Vec<Option<String>> =
+        batch.records.iter().map(|r| r.as_ref().map(|r| r.key().to_owned())).collect();
+    assert_eq!(keys, vec![Some(demo_key(g + 1)), Some(demo_key(0)), None, Some(demo_key(24))]);
+    let strict_set = ShardSet::open(d.path().join(MANIFEST_NAME), ReadOptions::default()).unwrap();
+    assert!(matches!(
+        strict_set.read_batch(&[0, g]),
+        Err(ShardError::ChecksumMismatch { record: 2, .. })
+    ));
     let strict = ShardReader::open(&p).unwrap();
     assert!(matches!(strict.read_batch(&[2]), Err(ShardError::ChecksumMismatch { record: 2, .. })));
 }
