@@ -207,8 +207,10 @@ impl Registry {
         static BUILTIN: OnceLock<Registry> = OnceLock::new();
         BUILTIN.get_or_init(|| {
             let mut r = Registry::new();
-            let builtins: Vec<Arc<dyn Adapter>> =
-                vec![Arc::new(crate::adapters::realestate10k::RealEstate10K)];
+            let builtins: Vec<Arc<dyn Adapter>> = vec![
+                Arc::new(crate::adapters::co3d::Co3d),
+                Arc::new(crate::adapters::realestate10k::RealEstate10K),
+            ];
             for a in builtins {
                 // Built-in names are distinct literals; a clash would be a programming error
                 // caught by the registry test.

@@ -1,3 +1,5 @@
 //! Built-in dataset adapters, one file each (see [`crate::adapter`] for the contract).
 
+pub mod co3d;
+pub(crate) mod part1_util;
 pub mod realestate10k;

@@ -1,9 +1,12 @@
 //! The built-in layout writers, one module per dataset.
 //! Add a writer: a module here, and one line in [`all`].
 
+pub mod co3d;
+pub(crate) mod part1_util;
+
 use crate::Layout;
 
 /// Every built-in writer (unsorted; [`crate::registry`] sorts).
 pub fn all() -> Vec<Box<dyn Layout>> {
-    vec![]
+    vec![Box::new(co3d::Co3d)]
 }

@@ -1,0 +1,260 @@
+//! CO3Dv2 raw release: `<root>/<category>/frame_annotations.jgz` + per-sequence images,
+//! float16-bit-pattern depth PNGs and depth masks (datasets.md §1.1).
+//!
+//! Scenes are `<category>/<sequence_name>` (sequences from `sequence_annotations.jgz`, or
+//! from the frame annotations when that file is absent); frames are ordered by
+//! `frame_number` and their id is the zero-padded `frame_number` (not the file-name suffix,
+//! which differs in general). Per frame: the image at `image.path` (relative to the root),
+//! whose size must equal `image.size = [H, W]`; pose from PyTorch3D `R, T` and intrinsics
+//! from NDC honouring the frame's own `intrinsics_format` (both through
+//! `geloc_core::convert::pytorch3d`, which also fixes DUSt3R's missing −0.5 px); depth
+//! `f16(sample) * scale_adjustment` with non-finite/negative values zeroed, then pixels whose
+//! `depth_masks/*.png` value is 0 zeroed (as PyTorch3D's loader does). Not metric.
+//! Set lists (`set_lists/set_lists_*.json`) are read by [`read_set_lists`] for split
+//! selection by the manifest layer; the adapter itself delivers every annotated frame.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use geloc_core::convert::pytorch3d::{intrinsics_from_ndc, world_from_cam, NdcFormat};
+use geloc_core::DepthMap;
+use nalgebra::{Matrix3, Vector3};
+
+use super::part1_util::{load_rgb, read_mask_png, sorted_subdirs, FrameFault};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use crate::error::{ErrorKind, Format, FormatError};
+use crate::formats::jgz::{read_frame_annotations, read_sequence_annotations, FrameAnnotation};
+use crate::formats::png16::read_png16;
+use crate::limits::{read_text, Limits};
+
+/// The CO3Dv2 adapter.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Co3d;
+
+const NAME: &str = "co3d";
+const FRAME_ANNOTATIONS: &str = "frame_annotations.jgz";
+const SEQUENCE_ANNOTATIONS: &str = "sequence_annotations.jgz";
+
+/// Split of each `(sequence_name, frame_number)` listed in the category's set-list files
+/// (`set_lists/set_lists_<subset>.json`, `{"train"|"val"|"test": [[seq, frame, path], ...]}`),
+/// keyed by subset file stem (e.g. `set_lists_fewview_train`). Sorted maps throughout.
+pub type SetLists = BTreeMap<String, BTreeMap<(String, i64), String>>;
+
+/// Reads every set-list file of a category directory.
+pub fn read_set_lists(category_dir: &Path, limits: &Limits) -> Result<SetLists, AdapterError> {
+    let dir = category_dir.join("set_lists");
+    let mut out = SetLists::new();
+    if !dir.is_dir() {
+        return Ok(out);
+    }
+    for p in super::part1_util::sorted_entries(&dir)? {
+        let Some(stem) = p.file_stem().and_then(|s| s.to_str()) else { continue };
+        if p.extension().is_none_or(|e| e != "json") {
+            continue;
+        }
+        let text = read_text(&p, Format::Jgz, limits)?;
+        let bad = |m: String| FormatError::new(&p, Format::Jgz, ErrorKind::Invalid(m));
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| FormatError::new(&p, Format::Jgz, ErrorKind::decode("JSON", e)))?;
+        let obj = v.as_object().ok_or_else(|| bad("set list is not a JSON object".into()))?;
+        let mut m = BTreeMap::new();
+        for (split, entries) in obj {
+            let list = entries.as_array().ok_or_else(|| bad(format!("{split:?} is not a list")))?;
+            for e in list {
+                let (Some(seq), Some(frame)) =
+                    (e.get(0).and_then(|s| s.as_str()), e.get(1).and_then(|f| f.as_i64()))
+                else {
+                    return Err(
+                        bad(format!("{split:?} entry {e} is not [seq, frame, path]")).into()
+                    );
+                };
+                m.insert((seq.to_owned(), frame), split.clone());
+            }
+        }
+        out.insert(stem.to_owned(), m);
+    }
+    Ok(out)
+}
+
+impl Adapter for Co3d {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn description(&self) -> &'static str {
+        "CO3Dv2 raw release (frame_annotations.jgz, f16-bit depth PNGs, depth masks; not metric)"
+    }
+
+    fn metric(&self) -> bool {
+        false
+    }
+
+    fn has_depth(&self) -> bool {
+        true
+    }
+
+    fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
+        if !root.is_dir() {
+            return Err(AdapterError::Incompatible {
+                dataset: NAME,
+                root: root.to_path_buf(),
+                reason: "not a directory".into(),
+            });
+        }
+        let mut scenes = Vec::new();
+        for (cat, dir) in sorted_subdirs(root)? {
+            let fa = dir.join(FRAME_ANNOTATIONS);
+            if !fa.is_file() {
+                continue;
+            }
+            let sa = dir.join(SEQUENCE_ANNOTATIONS);
+            let mut seqs: Vec<String> = if sa.is_file() {
+                read_sequence_annotations(&sa, limits)?
+                    .into_iter()
+                    .map(|s| s.sequence_name)
+                    .collect()
+            } else {
+                read_frame_annotations(&fa, limits)?.into_iter().map(|f| f.sequence_name).collect()
+            };
+            seqs.sort();
+            seqs.dedup();
+            scenes.extend(seqs.into_iter().map(|s| SceneRef {
+                dataset: NAME,
+                name: format!("{cat}/{s}"),
+                root: root.to_path_buf(),
+            }));
+        }
+        if scenes.is_empty() {
+            return Err(AdapterError::Incompatible {
+                dataset: NAME,
+                root: root.to_path_buf(),
+                reason: format!("no <category>/{FRAME_ANNOTATIONS}"),
+            });
+        }
+        Ok(scenes)
+    }
+
+    fn read_scene(
+        &self,
+        scene: &SceneRef,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError> {
+        let (cat, seq) = scene.name.split_once('/').ok_or_else(|| AdapterError::Missing {
+            path: scene.root.join(&scene.name),
+            what: "CO3D scene id of the form <category>/<sequence>",
+        })?;
+        let fa = scene.root.join(cat).join(FRAME_ANNOTATIONS);
+        if !fa.is_file() {
+            return Err(AdapterError::Missing { path: fa, what: "CO3D frame annotations" });
+        }
+        let mut frames: Vec<FrameAnnotation> = read_frame_annotations(&fa, limits)?
+            .into_iter()
+            .filter(|f| f.sequence_name == seq)
+            .collect();
+        frames.sort_by_key(|f| f.frame_number);
+        for fr in &frames {
+            let id = format!("{:06}", fr.frame_number);
+            let item = match frame_view(scene, &id, fr, &fa, limits) {
+                Ok(v) => SceneItem::View(Box::new(v)),
+                Err(f) => f.into_item(&scene.name, &id),
+            };
+            if sink(item).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn frame_view(
+    scene: &SceneRef,
+    id: &str,
+    fr: &FrameAnnotation,
+    annotations: &Path,
+    limits: &Limits,
+) -> Result<RawView, FrameFault> {
+    let img_path = scene.root.join(&fr.image.path);
+    let (rgb, w, h) = load_rgb(&img_path, limits)?;
+    let [ah, aw] = fr.image.size;
+    if (aw, ah) != (w, h) {
+        return Err(FrameFault::new(
+            &img_path,
+            "size_mismatch",
+            format!("image is {w}x{h}, annotation image.size says {aw}x{ah}"),
+        ));
+    }
+    let vp = fr.viewpoint.as_ref().ok_or_else(|| {
+        FrameFault::new(annotations, "missing_intrinsics", "frame has no viewpoint")
+    })?;
+    let k = NdcFormat::parse(&vp.intrinsics_format)
+        .and_then(|f| {
+            intrinsics_from_ndc(f, vp.focal_length, vp.principal_point, w as usize, h as usize)
+        })
+        .map_err(|e| FrameFault::new(annotations, "invalid_intrinsics", e))?;
+    let r = Matrix3::from_fn(|i, j| vp.r[i][j]);
+    let t = Vector3::new(vp.t[0], vp.t[1], vp.t[2]);
+    let pose =
+        world_from_cam(&r, &t).map_err(|e| FrameFault::new(annotations, "invalid_pose", e))?;
+    let depth = match &fr.depth {
+        None => None,
+        Some(d) => Some(read_depth(&scene.root, d, w, h, limits)?),
+    };
+    Ok(RawView {
+        dataset: NAME,
+        scene: scene.name.clone(),
+        frame_id: id.to_owned(),
+        rgb,
+        width: w,
+        height: h,
+        depth_source: if depth.is_some() { DepthSource::Dataset } else { DepthSource::None },
+        depth,
+        intrinsics: k,
+        world_from_cam: pose,
+        metric: false,
+        has_depth: true,
+        source: img_path,
+    })
+}
+
+fn read_depth(
+    root: &Path,
+    d: &crate::formats::jgz::DepthAnnotation,
+    w: u32,
+    h: u32,
+    limits: &Limits,
+) -> Result<DepthMap, FrameFault> {
+    let path: PathBuf = root.join(&d.path);
+    if !path.is_file() {
+        return Err(FrameFault::new(&path, "missing_depth", "depth PNG not found"));
+    }
+    let png = read_png16(&path, limits).map_err(|e| FrameFault::new(&path, "bad_depth", e))?;
+    if (png.width, png.height) != (w, h) {
+        return Err(FrameFault::new(
+            &path,
+            "depth_size_mismatch",
+            format!("depth is {}x{}, image is {w}x{h}", png.width, png.height),
+        ));
+    }
+    let (mut depth, _sanitized) =
+        DepthMap::from_f16_bits(w as usize, h as usize, &png.data, d.scale_adjustment)
+            .map_err(|e| FrameFault::new(&path, "bad_depth", e))?;
+    if let Some(mp) = &d.mask_path {
+        let mpath = root.join(mp);
+        let mask = read_mask_png(&mpath, limits)
+            .map_err(|e| FrameFault::new(&mpath, "bad_depth_mask", e))?;
+        if (mask.width, mask.height) != (w, h) {
+            return Err(FrameFault::new(
+                &mpath,
+                "depth_size_mismatch",
+                format!("depth mask is {}x{}, image is {w}x{h}", mask.width, mask.height),
+            ));
+        }
+        for (z, m) in depth.data_mut().iter_mut().zip(&mask.data) {
+            if *m == 0 {
+                *z = 0.0;
+            }
+        }
+    }
+    Ok(depth)
+}
