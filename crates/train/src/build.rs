@@ -1,0 +1,309 @@
+//! The training-shard builder behind `geloc build`: pairs -> the views they use and the
+//! buckets each view serves -> one record per view (canonical JPEG, stride-8 points, K, pose,
+//! ids, flags), scene-clustered, partitioned by scene, resumable.
+//!
+//! Order: scenes in bytewise order of `dataset/scene`, views of a scene in key order. A scene
+//! belongs to partition `xxh3(scene key) % N`. Views of one scene are prepared in parallel
+//! (rayon) and pushed in order, so the output is byte-identical for any thread count. A rerun
+//! keeps the completed shards of an interrupted run (the shard set writer verifies them),
+//! checks that they hold exactly the views this input puts first, and continues after them.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use geloc_core::resolution::apply::{apply_plan_depth, apply_plan_rgb};
+use geloc_core::resolution::Filter;
+use geloc_corr3d2d::{unproject_grid, UnprojectConfig};
+use geloc_shard::{
+    Manifest, OwnedRecord, RecordBuilder, Schema, SetOptions, ShardReader, ShardSetWriter,
+};
+use rayon::prelude::*;
+
+use crate::layout::{bucket_bit, canonical_plan, is_portrait, mask_sides, serves, CoverPolicy};
+use crate::schema::{
+    train_schema, PointsDType, ViewMeta, FLAG_HAS_DEPTH, FLAG_METRIC, FLAG_PORTRAIT,
+};
+use crate::source::{scene_of, split_key, PairSource, SourceView, ViewSource};
+use crate::TrainError;
+
+/// Options of a build.
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    /// Aspect-ratio policy (default cover-and-crop).
+    pub policy: CoverPolicy,
+    /// Points precision (default f32).
+    pub points: PointsDType,
+    /// JPEG quality 1..=100 of the canonical images (default 95).
+    pub jpeg_quality: u8,
+    /// Partition `(i, n)`: build only scenes with `xxh3(scene) % n == i` (default (0, 1)).
+    pub partition: (u64, u64),
+    /// Depth range of valid points.
+    pub unproject: UnprojectConfig,
+    /// Shard set options (prefix, target shard size, fsync).
+    pub set: SetOptions,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        Self {
+            policy: CoverPolicy::default(),
+            points: PointsDType::default(),
+            jpeg_quality: 95,
+            partition: (0, 1),
+            unproject: UnprojectConfig::default(),
+            set: SetOptions { prefix: "train".into(), ..SetOptions::default() },
+        }
+    }
+}
+
+/// What a build did.
+#[derive(Debug, Clone)]
+pub struct BuildSummary {
+    /// Views written by this run.
+    pub views_written: u64,
+    /// Views kept from an interrupted earlier run.
+    pub views_resumed: u64,
+    /// Views that serve no bucket under the policy (not written).
+    pub views_not_served: u64,
+    /// Scenes in this partition.
+    pub scenes: u64,
+    /// Pairs read.
+    pub pairs: u64,
+    /// (pair, bucket) combinations dropped because a view does not serve the bucket.
+    pub pair_buckets_dropped: u64,
+    /// The committed manifest.
+    pub manifest: Manifest,
+}
+
+/// The scene partition of a scene key.
+pub fn partition_of(scene: &str, n: u64) -> u64 {
+    xxhash_rust::xxh3::xxh3_64(scene.as_bytes()) % n.max(1)
+}
+
+/// Build training shards into `out` (a shard set directory with `manifest.json`).
+pub fn build(
+    views: &dyn ViewSource,
+    pairs: &dyn PairSource,
+    out: &Path,
+    opts: &BuildOptions,
+) -> Result<BuildSummary, TrainError> {
+    let (part, nparts) = opts.partition;
+    if nparts == 0 || part >= nparts {
+        return Err(TrainError::Option(format!("partition {part}/{nparts}: need i < N, N > 0")));
+    }
+    if !(1..=100).contains(&opts.jpeg_quality) {
+        return Err(TrainError::Option(format!(
+            "jpeg quality {} not in 1..=100",
+            opts.jpeg_quality
+        )));
+    }
+    let pairs = pairs.pairs()?;
+    // Requested bucket mask of every view, grouped by scene (both BTreeMaps: sorted, stable).
+    let mut requested: BTreeMap<String, u16> = BTreeMap::new();
+    for p in &pairs {
+        let mut mask = 0u16;
+        for &s in &p.short_sides {
+            mask |= bucket_bit(s)?;
+        }
+        for k in [&p.a, &p.b] {
+            split_key(k)?;
+            *requested.entry(k.clone()).or_default() |= mask;
+        }
+    }
+    let mut scenes: BTreeMap<&str, Vec<(&str, u16)>> = BTreeMap::new();
+    for (k, &m) in &requested {
+        let s = scene_of(k)?;
+        if partition_of(s, nparts) == part {
+            scenes.entry(s).or_default().push((k.as_str(), m));
+        }
+    }
+    let schema = train_schema(opts.points)?;
+    let mut writer = ShardSetWriter::create(out, &schema, opts.set.clone())?;
+    let resumed = writer.skip_committed()?;
+    let order: Vec<&str> = scenes.values().flatten().map(|(k, _)| *k).collect();
+    let consumed = check_resumed(out, &opts.set.prefix, resumed, &order)?;
+
+    let mut served: BTreeMap<&str, u16> = BTreeMap::new();
+    let (mut written, mut not_served, mut seen) = (0u64, 0u64, 0u64);
+    for list in scenes.values() {
+        let skip = consumed.saturating_sub(seen).min(list.len() as u64) as usize;
+        seen += list.len() as u64;
+        let todo = &list[skip..];
+        let recs: Vec<Result<Option<(OwnedRecord, u16)>, TrainError>> =
+            todo.par_iter().map(|&(k, m)| make_record(views, &schema, k, m, opts)).collect();
+        for ((k, _), r) in todo.iter().zip(recs) {
+            match r? {
+                Some((rec, mask)) => {
+                    writer.push(&rec)?;
+                    served.insert(k, mask);
+                    written += 1;
+                }
+                None => not_served += 1,
+            }
+        }
+        for &(k, m) in &list[..skip] {
+            served.insert(k, m);
+        }
+    }
+    let manifest = writer.finish()?;
+    let mut dropped = 0u64;
+    for p in &pairs {
+        let (Some(ma), Some(mb)) = (served.get(p.a.as_str()), served.get(p.b.as_str())) else {
+            continue;
+        };
+        for &s in &p.short_sides {
+            let bit = bucket_bit(s)?;
+            if ma & mb & bit == 0 {
+                dropped += 1;
+            }
+        }
+    }
+    Ok(BuildSummary {
+        views_written: written,
+        views_resumed: resumed,
+        views_not_served: not_served,
+        scenes: scenes.len() as u64,
+        pairs: pairs.len() as u64,
+        pair_buckets_dropped: dropped,
+        manifest,
+    })
+}
+
+/// The `n` records kept from an earlier run must be the views of `order` in order (views
+/// between them are ones the policy does not serve). Returns how many entries of `order`
+/// they cover.
+fn check_resumed(out: &Path, prefix: &str, n: u64, order: &[&str]) -> Result<u64, TrainError> {
+    let (mut pos, mut kept, mut shard) = (0usize, 0u64, 0usize);
+    let bad = |detail: String| TrainError::Resume { path: PathBuf::from(out), detail };
+    while kept < n {
+        let r = ShardReader::open(out.join(geloc_shard::shard_file_name(prefix, shard)))?;
+        for id in 0..r.len() {
+            let key = r.key(id)?;
+            match order[pos.min(order.len())..].iter().position(|&k| k == key) {
+                Some(j) => pos += j + 1,
+                None => {
+                    return Err(bad(format!("kept record {kept} '{key}' is not next in the input")))
+                }
+            }
+            kept += 1;
+        }
+        shard += 1;
+    }
+    Ok(pos as u64)
+}
+
+/// One view's record, or `None` when it serves no requested bucket under the policy.
+fn make_record(
+    views: &dyn ViewSource,
+    schema: &Schema,
+    key: &str,
+    requested: u16,
+    opts: &BuildOptions,
+) -> Result<Option<(OwnedRecord, u16)>, TrainError> {
+    let v = views.view(key)?;
+    check_view(key, &v)?;
+    let mut mask = 0u16;
+    for s in mask_sides(requested) {
+        if serves(v.width, v.height, &v.k, s, opts.policy)? {
+            mask |= bucket_bit(s)?;
+        }
+    }
+    let Some(&short) = mask_sides(mask).first() else { return Ok(None) };
+    let plan = canonical_plan(v.width, v.height, &v.k, short)?;
+    let rgb = apply_plan_rgb(&v.rgb, v.width, v.height, &plan, Filter::dust3r(plan.rescale.scale))?;
+    let (w, h) = plan.output_size();
+    let k = plan.intrinsics;
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(Cursor::new(&mut jpeg), opts.jpeg_quality)
+        .encode(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
+        .map_err(|e| TrainError::Jpeg {
+            shard: "<build>".into(),
+            record: 0,
+            detail: format!("{key}: {e}"),
+        })?;
+    let (points, valid, dims) = match &v.depth {
+        Some(d) => {
+            let dc = apply_plan_depth(d, &plan)?;
+            let g = unproject_grid(&dc, &k, &opts.unproject)?;
+            let mut p = Vec::with_capacity(g.points.len() * 3);
+            for (q, &ok) in g.points.iter().zip(&g.valid) {
+                if ok {
+                    p.extend(q.iter().map(|&x| x as f32));
+                } else {
+                    p.extend([f32::NAN; 3]);
+                }
+            }
+            let valid: Vec<u8> = g.valid.iter().map(|&b| u8::from(b)).collect();
+            (p, valid, [g.rows as u32, g.cols as u32])
+        }
+        None => (Vec::new(), Vec::new(), [0, 0]),
+    };
+    let mut flags = 0u32;
+    if v.metric {
+        flags |= FLAG_METRIC;
+    }
+    if v.depth.is_some() {
+        flags |= FLAG_HAS_DEPTH;
+    }
+    if is_portrait(v.width, v.height, &v.k)? {
+        flags |= FLAG_PORTRAIT;
+    }
+    let (dataset, scene, frame) = split_key(key)?;
+    let meta = ViewMeta {
+        dataset: dataset.into(),
+        scene: scene.into(),
+        frame: frame.into(),
+        source_size: [v.width, v.height],
+        pp_crop: [plan.pp_crop.left, plan.pp_crop.top, plan.pp_crop.width, plan.pp_crop.height],
+        scale: plan.rescale.scale,
+        final_crop: [
+            plan.final_crop.left,
+            plan.final_crop.top,
+            plan.final_crop.width,
+            plan.final_crop.height,
+        ],
+        jpeg_quality: opts.jpeg_quality,
+    };
+    let meta = serde_json::to_string(&meta)
+        .map_err(|e| TrainError::Source { key: key.into(), detail: format!("meta: {e}") })?;
+    let m = v.world_from_cam.matrix4();
+    let pose: Vec<f64> = (0..16).map(|i| m[(i / 4, i % 4)]).collect();
+    let mut b = RecordBuilder::new(schema, key);
+    b.bytes("jpeg", &jpeg)?
+        .array("size", &[2], &[w as u32, h as u32])?
+        .array("K", &[4], &[k.fx, k.fy, k.cx, k.cy])?
+        .array("world_from_cam", &[4, 4], &pose)?;
+    match opts.points {
+        PointsDType::F32 => b.array("points", &[dims[0], dims[1], 3], &points)?,
+        PointsDType::F16 => {
+            let p16: Vec<half::f16> = points.iter().map(|&x| half::f16::from_f32(x)).collect();
+            b.array("points", &[dims[0], dims[1], 3], &p16)?
+        }
+    };
+    b.array("valid", &[dims[0], dims[1]], &valid)?
+        .array("flags", &[], &[flags])?
+        .array("buckets", &[], &[mask])?
+        .utf8("meta", &meta)?;
+    Ok(Some((b.build()?, mask)))
+}
+
+fn check_view(key: &str, v: &SourceView) -> Result<(), TrainError> {
+    let bad = |d: String| TrainError::Source { key: key.into(), detail: d };
+    let n = v.width.checked_mul(v.height).and_then(|n| n.checked_mul(3));
+    if n != Some(v.rgb.len()) {
+        return Err(bad(format!("RGB has {} bytes for {}x{}x3", v.rgb.len(), v.width, v.height)));
+    }
+    if let Some(d) = &v.depth {
+        if (d.width(), d.height()) != (v.width, v.height) {
+            return Err(bad(format!(
+                "depth {}x{} differs from RGB {}x{}",
+                d.width(),
+                d.height(),
+                v.width,
+                v.height
+            )));
+        }
+    }
+    Ok(())
+}
