@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 SUCC_ROT, SUCC_T = 5.0, 0.10
-DEFAULT_ANCHORS = "poselib_50,cv_magsac_50,poselib_50_prosac,ref_paper"
+DEFAULT_ANCHORS = "poselib_50,poselib_50_prior,cv_magsac_50,poselib_50_prosac,ref_paper"
 
 
 def load_geloc_csv(path):
@@ -89,11 +89,14 @@ def main(argv=None):
         probs = gen.read_problems(path)[: args.n]
         if len(probs) < args.n:
             sys.exit(f"{path} has {len(probs)} problems, fewer than --n {args.n}")
-        for mname in ("robust", "paper"):
+        # geloc_robust_noprior: the ablation without the prior hypothesis (like PoseLib-50,
+        # which gets no prior); geloc_robust uses P_reg as PoseLib-50-prior does.
+        for mname, mode_arg, extra in (("robust", "robust", []), ("paper", "paper", []),
+                                       ("robust_noprior", "robust", ["--no-prior-hypothesis"])):
             out_csv = os.path.join(args.out, f"geloc_{mname}_{setting}.csv")
             t0 = time.perf_counter()
-            subprocess.run([args.geloc, "pnp", "--input", path, "--mode", mname,
-                            "--threads", "1", "--out", out_csv], check=True,
+            subprocess.run([args.geloc, "pnp", "--input", path, "--mode", mode_arg,
+                            "--threads", "1", "--out", out_csv] + extra, check=True,
                            stderr=subprocess.DEVNULL)
             wall = time.perf_counter() - t0
             rows = load_geloc_csv(out_csv)
@@ -121,7 +124,7 @@ def main(argv=None):
             summary[(setting, name)] = summarize(errs, times)
         print(f"done {setting}", file=sys.stderr, flush=True)
 
-    methods = ["geloc_robust", "geloc_paper"] + list(anchors)
+    methods = ["geloc_robust", "geloc_robust_noprior", "geloc_paper"] + list(anchors)
     set_names = [f"o{int(round(fr * 100)):02d}_{m}" for fr, m in settings]
     lines = [f"N = {args.n} problems per setting, 2 px, 50 iterations, 1 thread. "
              "Success = rotation < 5 deg and camera-centre error < 10 cm. geloc times: per "
