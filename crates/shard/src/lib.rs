@@ -14,6 +14,39 @@
 //!   [`verify_manifest`].
 //!
 //! No input bytes make the reader panic: every offset and length is checked before use.
+//!
+//! # Example
+//!
+//! ```
+//! use geloc_shard::{DType, FieldSpec, ReadOptions, RecordBuilder, Schema, SetOptions};
+//! use geloc_shard::{ShardSet, ShardSetWriter, MANIFEST_NAME};
+//!
+//! # fn main() -> geloc_shard::Result<()> {
+//! # let tmp = tempfile::tempdir().unwrap();
+//! # let dir = tmp.path().join("views");
+//! let schema = Schema::new("geloc-views", vec![
+//!     FieldSpec::bytes("jpeg"),
+//!     FieldSpec::array("depth", DType::F32, &[None, None]).zstd(3),
+//!     FieldSpec::array("K", DType::F64, &[Some(4)]),
+//! ])?;
+//! let mut w = ShardSetWriter::create(&dir, &schema, SetOptions::default())?;
+//! let mut b = RecordBuilder::new(&schema, "co3d/apple_001/000042");
+//! b.bytes("jpeg", &[0xff, 0xd8, 0xff, 0xd9])?
+//!     .array("depth", &[2, 3], &[1.0f32, 1.5, 2.0, 0.0, 0.0, 3.0])?
+//!     .array("K", &[4], &[500.0f64, 500.0, 320.0, 240.0])?;
+//! w.push(&b.build()?)?;
+//! w.finish()?; // writes manifest.json: the commit point
+//!
+//! let set = ShardSet::open(dir.join(MANIFEST_NAME), ReadOptions::default())?;
+//! let id = set.find_key("co3d/apple_001/000042").expect("key present");
+//! let rec = set.get(id)?; // xxh3 verified
+//! let depth = rec.field("depth")?;
+//! assert_eq!(depth.shape(), &[2, 3]);
+//! assert_eq!(depth.to_vec::<f32>()?[1], 1.5);
+//! assert_eq!(&*rec.field("jpeg")?.bytes()?, &[0xff, 0xd8, 0xff, 0xd9]);
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod error;
 pub mod format;
