@@ -2,4 +2,6 @@
 
 pub mod co3d;
 pub(crate) mod part1_util;
+pub mod blendedmvs;
+pub(crate) mod part2_util;
 pub mod realestate10k;

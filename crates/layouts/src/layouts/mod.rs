@@ -3,10 +3,12 @@
 
 pub mod co3d;
 pub(crate) mod part1_util;
+pub(crate) mod part2_util;
+pub mod blendedmvs;
 
 use crate::Layout;
 
 /// Every built-in writer (unsorted; [`crate::registry`] sorts).
 pub fn all() -> Vec<Box<dyn Layout>> {
-    vec![Box::new(co3d::Co3d)]
+    vec![Box::new(co3d::Co3d), Box::new(blendedmvs::BlendedMvs)]
 }

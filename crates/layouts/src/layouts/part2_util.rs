@@ -72,7 +72,13 @@ fn safe(s: &str) -> String {
 impl GroundTruth {
     /// Starts the ground truth of `scene` (the adapter's scene id) under `out`.
     pub fn new(out: &Path, dataset: &'static str, scene: &str) -> Self {
-        Self { out: out.to_path_buf(), dataset, scene: scene.to_owned(), frames: Vec::new(), files: 0 }
+        Self {
+            out: out.to_path_buf(),
+            dataset,
+            scene: scene.to_owned(),
+            frames: Vec::new(),
+            files: 0,
+        }
     }
 
     /// Adds a frame; `depth` (at the delivered resolution) is written as raw f32 when given.
@@ -116,8 +122,10 @@ impl GroundTruth {
     /// Writes the JSON; returns the number of files written (JSON plus depth files).
     pub fn finish(self) -> Result<usize, LayoutError> {
         let file = GtFile { dataset: self.dataset, scene: &self.scene, frames: &self.frames };
-        let json = serde_json::to_vec_pretty(&file)
-            .map_err(|e| LayoutError::Encode { what: "ground truth JSON", detail: e.to_string() })?;
+        let json = serde_json::to_vec_pretty(&file).map_err(|e| LayoutError::Encode {
+            what: "ground truth JSON",
+            detail: e.to_string(),
+        })?;
         let path = self.out.join(GROUND_TRUTH_DIR).join(format!("{}.json", safe(&self.scene)));
         write_file(&path, &json)?;
         Ok(self.files + 1)
