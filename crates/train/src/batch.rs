@@ -259,7 +259,7 @@ fn fill_item(
         }
         kk[j] = crop.intrinsics(&info.k);
         k.copy_from_slice(&[kk[j].fx, kk[j].fy, kk[j].cx, kk[j].cy]);
-        pose16(&info.world_from_cam.matrix4(), pose);
+        pose.copy_from_slice(&info.world_from_cam_rows);
     }
     let (w1, w2) = (&views[0].1.world_from_cam, &views[1].1.world_from_cam);
     let rel = geloc_core::transform::cam2_from_cam1(w1, w2);
@@ -269,9 +269,7 @@ fn fill_item(
     has_points[0] = u8::from(both);
     if both {
         let dims = |i: &ViewInfo| {
-            let b =
-                crate::layout::oriented(short, i.portrait).map(|b| (b.height() / 8, b.width() / 8));
-            b
+            crate::layout::oriented(short, i.portrait).map(|b| (b.height() / 8, b.width() / 8))
         };
         let (r1, cl1) = dims(&views[0].1)?;
         let (r2, cl2) = dims(&views[1].1)?;

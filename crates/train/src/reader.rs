@@ -46,6 +46,8 @@ pub struct ViewInfo {
     pub k: Intrinsics,
     /// Camera-to-world pose.
     pub world_from_cam: WorldFromCam,
+    /// The stored 4x4 camera-to-world matrix, row-major, exactly as written.
+    pub world_from_cam_rows: [f64; 16],
     /// Metric depth / translation.
     pub metric: bool,
     /// Has depth (and so points).
@@ -357,6 +359,8 @@ pub(crate) fn parse_info(rec: &Record<'_>, shard: &Path, id: u64) -> Result<View
     let kv: Vec<f64> = numeric(rec, shard, f::K, 4)?;
     let k = Intrinsics::new(kv[0], kv[1], kv[2], kv[3]).map_err(|e| bad("K", e.to_string()))?;
     let pv: Vec<f64> = numeric(rec, shard, f::POSE, 16)?;
+    let mut world_from_cam_rows = [0f64; 16];
+    world_from_cam_rows.copy_from_slice(&pv);
     let m = Matrix4::from_row_slice(&pv);
     let world_from_cam =
         WorldFromCam::from_matrix4(&m).map_err(|e| bad("world_from_cam", e.to_string()))?;
@@ -382,6 +386,7 @@ pub(crate) fn parse_info(rec: &Record<'_>, shard: &Path, id: u64) -> Result<View
         height,
         k,
         world_from_cam,
+        world_from_cam_rows,
         metric: flags[0] & FLAG_METRIC != 0,
         has_depth: flags[0] & FLAG_HAS_DEPTH != 0,
         portrait,
