@@ -12,6 +12,8 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
 cargo test --workspace --locked --no-fail-fast
+echo "== fuzz target compiles"
+bash scripts/fuzz.sh --check
 
 if [ -d tests/python ]; then
   echo "== python tests"
