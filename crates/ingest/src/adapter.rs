@@ -209,6 +209,7 @@ impl Registry {
             let mut r = Registry::new();
             let builtins: Vec<Arc<dyn Adapter>> = vec![
                 Arc::new(crate::adapters::co3d::Co3d),
+                Arc::new(crate::adapters::megadepth::MegaDepth),
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),
                 Arc::new(crate::adapters::realestate10k::RealEstate10K),
             ];

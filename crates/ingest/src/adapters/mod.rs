@@ -1,6 +1,7 @@
 //! Built-in dataset adapters, one file each (see [`crate::adapter`] for the contract).
 
 pub mod co3d;
+pub mod megadepth;
 pub(crate) mod part1_util;
 pub mod blendedmvs;
 pub(crate) mod part2_util;

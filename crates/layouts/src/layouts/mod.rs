@@ -2,6 +2,7 @@
 //! Add a writer: a module here, and one line in [`all`].
 
 pub mod co3d;
+pub mod megadepth;
 pub(crate) mod part1_util;
 pub(crate) mod part2_util;
 pub mod blendedmvs;
@@ -10,5 +11,9 @@ use crate::Layout;
 
 /// Every built-in writer (unsorted; [`crate::registry`] sorts).
 pub fn all() -> Vec<Box<dyn Layout>> {
-    vec![Box::new(co3d::Co3d), Box::new(blendedmvs::BlendedMvs)]
+    vec![
+        Box::new(co3d::Co3d),
+        Box::new(megadepth::MegaDepth),
+        Box::new(blendedmvs::BlendedMvs),
+    ]
 }
