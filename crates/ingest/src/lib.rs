@@ -18,7 +18,10 @@ pub mod adapter;
 pub mod adapters;
 pub mod error;
 pub mod formats;
+pub mod ingest_log;
 pub mod limits;
+pub mod manifest;
+pub mod run;
 pub mod store;
 
 pub use adapter::{Adapter, AdapterError, RawView, Registry};

@@ -1,0 +1,500 @@
+//! The ingest driver: adapter -> view store (`geloc ingest`).
+//!
+//! [`ingest`] lists the scenes (sorted), applies `--scenes` and the manifest's selection,
+//! reads scenes in parallel on a rayon pool with a bounded number in flight, and writes
+//! them in scene order (byte-identical for any thread count) with a progress bar on stderr.
+//! Every skipped frame or scene goes to the ingest log. After a crash, rerunning the same
+//! command resumes: completed shards are kept (the shard set's resume rules), finished
+//! scenes come from the journal ([`journal`]), and only the rest is read again; the result
+//! is byte-identical to an uninterrupted run. `strict` stops at the first skip (in store
+//! order) without committing. [`dry_run`] reads every selected scene and reports what would
+//! be written and what is missing, writing nothing.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::adapter::{Adapter, AdapterError, SceneItem, SceneRef};
+use crate::ingest_log::{IngestLog, SkipEntry, SkipKind, INGEST_LOG_NAME};
+use crate::limits::Limits;
+use crate::manifest::{DatasetManifest, LoadedManifest, ManifestError};
+use crate::store::writer::{config_hash, encode_view, relative_source, write_atomic};
+use crate::store::{
+    xxh3_hex, EncodedView, SkipTotals, StoreError, StoreMeta, StoreOptions, ViewStoreWriter,
+    SHARD_PREFIX, STORE_FORMAT, VIEW_SCHEMA_NAME,
+};
+
+pub mod journal;
+mod pipeline;
+mod resume;
+
+use journal::{Journal, JournalScene, JOURNAL_NAME};
+
+/// Options of one ingest run.
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    /// Dataset root (raw layout).
+    pub root: PathBuf,
+    /// Store directory.
+    pub out: PathBuf,
+    /// Only these scene ids (all must exist).
+    pub scenes: Option<Vec<String>>,
+    /// Stop at the first skipped frame or scene.
+    pub strict: bool,
+    /// Manifest file (`manifests/<name>.toml`).
+    pub manifest: Option<PathBuf>,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+    /// Scenes read but not yet written at most (0 = 2 x threads).
+    pub scenes_in_flight: usize,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// fsync shards, metadata and journal (turn off only in tests).
+    pub fsync: bool,
+    /// Parser limits handed to the adapter.
+    pub limits: Limits,
+    /// Store options overriding the manifest's `[store]`.
+    pub store: Option<StoreOptions>,
+}
+
+impl IngestOptions {
+    /// Defaults for `root` and `out`.
+    pub fn new(root: impl Into<PathBuf>, out: impl Into<PathBuf>) -> Self {
+        IngestOptions {
+            root: root.into(),
+            out: out.into(),
+            scenes: None,
+            strict: false,
+            manifest: None,
+            threads: 0,
+            scenes_in_flight: 0,
+            progress: false,
+            fsync: true,
+            limits: Limits::default(),
+            store: None,
+        }
+    }
+}
+
+/// Errors of an ingest run.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// Listing the scenes failed (e.g. the root is not this dataset's layout).
+    #[error(transparent)]
+    Adapter(#[from] AdapterError),
+    /// The manifest is unreadable or does not fit.
+    #[error(transparent)]
+    Manifest(#[from] ManifestError),
+    /// Writing the store failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// `--scenes` named scenes the adapter does not list.
+    #[error("{dataset}: unknown scene(s) under {}: {}", root.display(), names.join(", "))]
+    UnknownScenes {
+        /// Adapter name.
+        dataset: String,
+        /// Dataset root.
+        root: PathBuf,
+        /// The missing names.
+        names: Vec<String>,
+    },
+    /// The manifest is for another dataset.
+    #[error("{}: manifest is for dataset {found:?}, not {expected:?}", path.display())]
+    ManifestDataset {
+        /// Manifest path.
+        path: PathBuf,
+        /// Its `name`.
+        found: String,
+        /// The adapter.
+        expected: String,
+    },
+    /// `strict` stopped the run at this skip (nothing committed; log written).
+    #[error("--strict: stopped at the first skip: scene {:?} frame {:?}: {} ({}): {}",
+        entry.scene, entry.frame_id, entry.reason, entry.file, entry.detail)]
+    Strict {
+        /// The skip.
+        entry: Box<SkipEntry>,
+    },
+    /// The rayon pool could not be built.
+    #[error("thread pool: {0}")]
+    Pool(String),
+}
+
+/// The result of a finished run.
+#[derive(Debug, Clone)]
+pub struct IngestReport {
+    /// `store.json` as written.
+    pub meta: StoreMeta,
+    /// The ingest log as written.
+    pub log: IngestLog,
+    /// Scenes taken from an earlier, interrupted run.
+    pub resumed_scenes: u64,
+    /// Records kept from an earlier run.
+    pub resumed_records: u64,
+}
+
+/// What a dry run found for one scene.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct DryScene {
+    /// Scene id.
+    pub scene: String,
+    /// Split from the manifest.
+    pub split: Option<String>,
+    /// Views that would be written.
+    pub views: u64,
+    /// What would be skipped (missing files, bad frames, a bad scene).
+    pub skips: Vec<SkipEntry>,
+}
+
+/// The result of [`dry_run`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct DryRunReport {
+    /// Adapter name.
+    pub dataset: String,
+    /// Scenes listed by the adapter.
+    pub scenes_listed: u64,
+    /// `--scenes` names the adapter does not list.
+    pub missing_scenes: Vec<String>,
+    /// Selected scenes in store order.
+    pub scenes: Vec<DryScene>,
+    /// Total views that would be written.
+    pub views: u64,
+    /// Total skips.
+    pub skips: u64,
+}
+
+/// Everything decided before reading: scenes, manifest, options, configuration hash.
+struct Plan {
+    listed: u64,
+    selected: Vec<(SceneRef, Option<String>)>,
+    missing: Vec<String>,
+    manifest: Option<LoadedManifest>,
+    store: StoreOptions,
+    params: serde_json::Value,
+    config: serde_json::Value,
+    config_xxh3: String,
+}
+
+fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError> {
+    let manifest = opts.manifest.as_deref().map(DatasetManifest::load).transpose()?;
+    if let Some(m) = &manifest {
+        if m.manifest.name != adapter.name() {
+            return Err(IngestError::ManifestDataset {
+                path: m.path.clone(),
+                found: m.manifest.name.clone(),
+                expected: adapter.name().to_owned(),
+            });
+        }
+    }
+    let mut listed = adapter.list_scenes(&opts.root, &opts.limits)?;
+    listed.sort();
+    listed.dedup_by(|a, b| a.name == b.name);
+    let n_listed = listed.len() as u64;
+    let mut missing = Vec::new();
+    if let Some(want) = &opts.scenes {
+        let mut want = want.clone();
+        want.sort();
+        want.dedup();
+        for w in &want {
+            if listed.binary_search_by(|s| s.name.as_str().cmp(w)).is_err() {
+                missing.push(w.clone());
+            }
+        }
+        listed.retain(|s| want.binary_search(&s.name).is_ok());
+    }
+    let m = manifest.as_ref().map(|m| &m.manifest);
+    let selected: Vec<(SceneRef, Option<String>)> = listed
+        .into_iter()
+        .filter(|s| m.is_none_or(|m| m.selects(&s.name)))
+        .map(|s| {
+            let split = m.map(|m| m.split_of(&s.name));
+            (s, split)
+        })
+        .collect();
+    let store = opts
+        .store
+        .or_else(|| m.map(DatasetManifest::store_options))
+        .unwrap_or_default();
+    let params = m.map_or_else(|| serde_json::json!({}), DatasetManifest::preprocessing_json);
+    let names: Vec<&str> = selected.iter().map(|(s, _)| s.name.as_str()).collect();
+    let config = serde_json::json!({
+        "schema": VIEW_SCHEMA_NAME,
+        "dataset": adapter.name(),
+        "scene_count": names.len(),
+        "scenes_xxh3": xxh3_hex(names.join("\n").as_bytes()),
+        "manifest_config_xxh3": manifest.as_ref().map(|m| m.info.config_xxh3.clone()),
+        "store": store,
+        "preprocessing": params,
+    });
+    let config_xxh3 = config_hash(&config);
+    Ok(Plan {
+        listed: n_listed,
+        selected,
+        missing,
+        manifest,
+        store,
+        params,
+        config,
+        config_xxh3,
+    })
+}
+
+/// One scene read (and, unless dry, encoded).
+struct SceneResult {
+    views: Vec<EncodedView>,
+    counted: u64,
+    skips: Vec<SkipEntry>,
+}
+
+fn read_one(
+    adapter: &dyn Adapter,
+    scene: &SceneRef,
+    opts: &IngestOptions,
+    plan: &Plan,
+    encode: bool,
+) -> SceneResult {
+    let root = opts.root.as_path();
+    let mut views: Vec<EncodedView> = Vec::new();
+    let mut counted = 0u64;
+    let mut skips: Vec<SkipEntry> = Vec::new();
+    let frame_skip = |frame: &str, reason: &str, file: &Path, detail: String| SkipEntry {
+        scene: scene.name.clone(),
+        frame_id: Some(frame.to_owned()),
+        kind: SkipKind::Frame,
+        reason: reason.to_owned(),
+        file: relative_source(file, root),
+        detail,
+    };
+    let strict = opts.strict;
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut sink = |item: SceneItem| {
+            match item {
+                SceneItem::Skipped(s) => skips.push(SkipEntry::from_skip(&s, root)),
+                SceneItem::View(v) if v.scene != scene.name || v.dataset != adapter.name() => {
+                    let d = format!("view of {}/{} delivered for this scene", v.dataset, v.scene);
+                    skips.push(frame_skip(&v.frame_id, "wrong_scene", &v.source, d));
+                }
+                SceneItem::View(v) if !encode => {
+                    counted += 1;
+                    drop(v);
+                }
+                SceneItem::View(v) => match encode_view(&v, root, plan.store.rgb, &plan.params) {
+                    Ok(e) => views.push(e),
+                    Err(e) => skips.push(frame_skip(&v.frame_id, e.reason, &v.source, e.detail)),
+                },
+            }
+            if strict && !skips.is_empty() {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        };
+        adapter.read_scene(scene, &opts.limits, &mut sink)
+    }));
+    let scene_error = match result {
+        Ok(Ok(())) => None,
+        Ok(Err(e)) => Some(SkipEntry::from_scene_error(&scene.name, &e, root)),
+        Err(_) => Some(SkipEntry {
+            scene: scene.name.clone(),
+            frame_id: None,
+            kind: SkipKind::Scene,
+            reason: "scene_adapter_panic".into(),
+            file: String::new(),
+            detail: "the adapter panicked while reading this scene".into(),
+        }),
+    };
+    if let Some(e) = scene_error {
+        views.clear();
+        counted = 0;
+        skips.push(e);
+    }
+    // Store order within a scene: frame ids in byte order; duplicates are skipped.
+    views.sort_by(|a, b| a.frame_id.cmp(&b.frame_id));
+    let mut kept: Vec<EncodedView> = Vec::with_capacity(views.len());
+    for v in views {
+        if kept.last().is_some_and(|k| k.frame_id == v.frame_id) {
+            skips.push(SkipEntry {
+                scene: scene.name.clone(),
+                frame_id: Some(v.frame_id.clone()),
+                kind: SkipKind::Frame,
+                reason: "duplicate_frame_id".into(),
+                file: String::new(),
+                detail: "a second view with this frame id".into(),
+            });
+        } else {
+            kept.push(v);
+        }
+    }
+    skips.sort();
+    if encode {
+        counted = kept.len() as u64;
+    }
+    SceneResult { views: kept, counted, skips }
+}
+
+fn pool(opts: &IngestOptions) -> Result<(rayon::ThreadPool, usize), IngestError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()
+        .map_err(|e| IngestError::Pool(e.to_string()))?;
+    let threads = pool.current_num_threads().max(1);
+    let window = if opts.scenes_in_flight == 0 { 2 * threads } else { opts.scenes_in_flight };
+    Ok((pool, window))
+}
+
+fn progress_bar(show: bool, n: u64) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(n),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} scenes, {msg} ({eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Read every selected scene and report views and skips, writing nothing.
+pub fn dry_run(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<DryRunReport, IngestError> {
+    let plan = plan(adapter, opts)?;
+    let (pool, window) = pool(opts)?;
+    let bar = progress_bar(opts.progress, plan.selected.len() as u64);
+    let mut scenes = Vec::with_capacity(plan.selected.len());
+    let work = |i: usize| {
+        plan.selected.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, false))
+    };
+    let mut consume = |i: usize, r: Option<SceneResult>| -> Result<bool, IngestError> {
+        if let (Some(r), Some((s, split))) = (r, plan.selected.get(i)) {
+            scenes.push(DryScene {
+                scene: s.name.clone(),
+                split: split.clone(),
+                views: r.counted,
+                skips: r.skips,
+            });
+        }
+        bar.inc(1);
+        Ok(true)
+    };
+    pipeline::ordered_parallel(&pool, plan.selected.len(), window, &work, &mut consume)?;
+    bar.finish_and_clear();
+    let views = scenes.iter().map(|s| s.views).sum();
+    let skips = scenes.iter().map(|s| s.skips.len() as u64).sum();
+    Ok(DryRunReport {
+        dataset: adapter.name().to_owned(),
+        scenes_listed: plan.listed,
+        missing_scenes: plan.missing,
+        scenes,
+        views,
+        skips,
+    })
+}
+
+/// Ingest the selected scenes of `adapter` under `opts.root` into the store `opts.out`.
+pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestReport, IngestError> {
+    let plan = plan(adapter, opts)?;
+    if !plan.missing.is_empty() {
+        return Err(IngestError::UnknownScenes {
+            dataset: adapter.name().to_owned(),
+            root: opts.root.clone(),
+            names: plan.missing,
+        });
+    }
+    let out = opts.out.as_path();
+    let journal_path = out.join(JOURNAL_NAME);
+    let earlier = journal::read_journal(&journal_path)?;
+    resume::check_foreign(out, earlier.as_ref().map(|(h, _)| h.as_str()), &plan.config_xxh3)?;
+    let mut writer = ViewStoreWriter::create(out, &plan.store, opts.fsync)?;
+    let rp = writer.resume()?;
+    let names: Vec<&str> = plan.selected.iter().map(|(s, _)| s.name.as_str()).collect();
+    let done = resume::reconcile(out, &names, earlier.map(|(_, s)| s).unwrap_or_default(), &rp)?;
+    let mut journal = Journal::create(&journal_path, &plan.config_xxh3, &done.scenes, opts.fsync)?;
+
+    let dataset = adapter.name();
+    let mut log = IngestLog::new(dataset, plan.listed, plan.selected.len() as u64);
+    for (s, (_, split)) in done.scenes.iter().zip(&plan.selected) {
+        log.add_scene(dataset, &s.scene, split.clone(), s.views, &s.skips);
+    }
+    let start = done.scenes.len();
+    let todo = &plan.selected[start..];
+    let (pool, window) = pool(opts)?;
+    let bar = progress_bar(opts.progress, plan.selected.len() as u64);
+    bar.set_position(start as u64);
+    let mut drop_first = done.partial_views;
+    let mut stopped: Option<SkipEntry> = None;
+    let work = |i: usize| todo.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, true));
+    let mut consume = |i: usize, r: Option<SceneResult>| -> Result<bool, IngestError> {
+        let (Some(r), Some((scene, split))) = (r, todo.get(i)) else { return Ok(true) };
+        if opts.strict {
+            if let Some(first) = r.skips.first() {
+                stopped = Some(first.clone());
+                return Ok(false);
+            }
+        }
+        let mut views = r.views.as_slice();
+        if drop_first > 0 {
+            views = resume::drop_kept(out, views, drop_first, rp.last.as_ref())?;
+            drop_first = 0;
+        }
+        for v in views {
+            writer.push(v)?;
+        }
+        let n = r.views.len() as u64;
+        let entry = JournalScene { scene: scene.name.clone(), views: n, skips: r.skips };
+        journal.append(&entry)?;
+        log.add_scene(dataset, &entry.scene, split.clone(), n, &entry.skips);
+        bar.inc(1);
+        bar.set_message(format!("{} views", writer.len()));
+        Ok(true)
+    };
+    pipeline::ordered_parallel(&pool, todo.len(), window, &work, &mut consume)?;
+    bar.finish_and_clear();
+    log.sort();
+    let log_path = out.join(INGEST_LOG_NAME);
+    if let Some(entry) = stopped {
+        log.stopped_at = Some(entry.clone());
+        write_atomic(&log_path, &log.to_json(), opts.fsync)?;
+        return Err(IngestError::Strict { entry: Box::new(entry) });
+    }
+    write_atomic(&log_path, &log.to_json(), opts.fsync)?;
+    let counts = log.counts(dataset).cloned().unwrap_or_default();
+    let meta = StoreMeta {
+        format: STORE_FORMAT.to_owned(),
+        version: 1,
+        schema: VIEW_SCHEMA_NAME.to_owned(),
+        dataset: dataset.to_owned(),
+        description: adapter.description().to_owned(),
+        metric: adapter.metric(),
+        has_depth: adapter.has_depth(),
+        manifest: plan.manifest.as_ref().map(|m| m.info.clone()),
+        config: plan.config.clone(),
+        config_xxh3: plan.config_xxh3.clone(),
+        views: 0,
+        scenes: Vec::new(),
+        skipped: SkipTotals { frames: counts.skipped_frames, scenes: counts.scenes_skipped },
+    };
+    let split_of = |name: &str| {
+        plan.selected
+            .binary_search_by(|(s, _)| s.name.as_str().cmp(name))
+            .ok()
+            .and_then(|i| plan.selected.get(i))
+            .and_then(|(_, split)| split.clone())
+    };
+    let meta = writer.finish(meta, split_of, opts.fsync)?;
+    Ok(IngestReport {
+        meta,
+        log,
+        resumed_scenes: start as u64,
+        resumed_records: rp.records,
+    })
+}
+
+/// Whether `dir` holds shards of a view store (committed or not).
+pub fn has_store_files(dir: &Path) -> bool {
+    let first = dir.join(geloc_shard::shard_file_name(SHARD_PREFIX, 0));
+    first.exists() || geloc_shard::writer::tmp_path_for(&first).exists()
+}
