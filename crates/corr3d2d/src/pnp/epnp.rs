@@ -14,7 +14,9 @@
 //! (see the ransac anchors report). Collinear or coincident input returns `None`.
 
 use geloc_core::Intrinsics;
-use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{
+    Matrix3, Matrix4, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3, Vector4, Vector6,
+};
 
 use crate::pnp::sum_sq_reproj;
 use crate::pose::Pose;
@@ -201,6 +203,28 @@ fn least_squares(rows: &[[f64; 6]], y: &[f64], q: usize) -> Option<[f64; 6]> {
     out.iter().all(|v| v.is_finite()).then_some(out)
 }
 
+/// As [`least_squares`] for `q <= 4` unknowns (the Gauss-Newton steps), in a 4 x 4 system.
+fn least_squares4(rows: &[[f64; 6]], y: &[f64], q: usize) -> Option<[f64; 6]> {
+    let mut ata = Matrix4::<f64>::zeros();
+    let mut aty = Vector4::<f64>::zeros();
+    for (r, &yi) in rows.iter().zip(y) {
+        for i in 0..q {
+            aty[i] += r[i] * yi;
+            for j in 0..q {
+                ata[(i, j)] += r[i] * r[j];
+            }
+        }
+    }
+    let tr = (0..q).map(|i| ata[(i, i)]).sum::<f64>().max(1e-300);
+    for i in 0..4 {
+        ata[(i, i)] += if i < q { 1e-14 * tr } else { 1.0 };
+    }
+    let x = ata.cholesky()?.solve(&aty);
+    let mut out = [0.0; 6];
+    out[..q].copy_from_slice(&x.as_slice()[..q]);
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
 /// Linearised initial betas for N = 1, 2, 3 null vectors.
 fn init_betas(nb: usize, dv: &[[Vector3<f64>; 4]], d2: &[f64]) -> Option<[f64; 4]> {
     let mut betas = [0.0; 4];
@@ -265,7 +289,7 @@ fn gauss_newton_betas(betas: &mut [f64; 4], nv: usize, dv: &[[Vector3<f64>; 4]],
         if cur <= 1e-28 * scale {
             return; // converged to rounding level
         }
-        let Some(step) = least_squares(&rows[..dv.len()], &r[..dv.len()], nv) else { return };
+        let Some(step) = least_squares4(&rows[..dv.len()], &r[..dv.len()], nv) else { return };
         let mut cand = *betas;
         for kk in 0..nv {
             cand[kk] -= step[kk];
