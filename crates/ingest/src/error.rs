@@ -41,6 +41,10 @@ pub enum Format {
     Jgz,
     /// A JPEG / PNG colour image.
     Image,
+    /// A JSON file (Habitat camera params, WildRGB-D metadata).
+    Json,
+    /// A plain-text list (scene lists, `pair.txt`, pose tables).
+    Text,
 }
 
 impl fmt::Display for Format {
@@ -62,6 +66,8 @@ impl fmt::Display for Format {
             Format::Hdf5 => "HDF5",
             Format::Jgz => "jgz",
             Format::Image => "image",
+            Format::Json => "JSON",
+            Format::Text => "text",
         };
         f.write_str(s)
     }

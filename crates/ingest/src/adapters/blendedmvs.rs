@@ -100,10 +100,10 @@ pub fn parse_pair_txt(text: &str, limits: &Limits) -> Result<Vec<PairEntry>, Err
     Ok(out)
 }
 
-/// Reads `cams/pair.txt` (errors name the file; reported under the MVSNet format).
+/// Reads `cams/pair.txt` (errors name the file).
 pub fn read_pair_txt(path: &Path, limits: &Limits) -> Result<Vec<PairEntry>, FormatError> {
-    let text = read_text(path, Format::CamTxt, limits)?;
-    parse_pair_txt(&text, limits).map_err(|k| FormatError::new(path, Format::CamTxt, k))
+    let text = read_text(path, Format::Text, limits)?;
+    parse_pair_txt(&text, limits).map_err(|k| FormatError::new(path, Format::Text, k))
 }
 
 fn is_scene(dir: &Path) -> bool {

@@ -4,5 +4,6 @@ pub mod co3d;
 pub mod megadepth;
 pub(crate) mod part1_util;
 pub mod blendedmvs;
+pub mod habitat;
 pub(crate) mod part2_util;
 pub mod realestate10k;

@@ -6,6 +6,7 @@ pub mod megadepth;
 pub(crate) mod part1_util;
 pub(crate) mod part2_util;
 pub mod blendedmvs;
+pub mod habitat;
 
 use crate::Layout;
 
@@ -15,5 +16,6 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(co3d::Co3d),
         Box::new(megadepth::MegaDepth),
         Box::new(blendedmvs::BlendedMvs),
+        Box::new(habitat::Habitat),
     ]
 }
