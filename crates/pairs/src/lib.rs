@@ -9,7 +9,10 @@
 //! * [`import`]: DUSt3R-family pair files (npz / npy) resolved to view ids.
 
 pub mod error;
+pub mod import;
+pub mod mine;
 pub mod plan;
+pub mod table;
 pub mod views;
 
 pub use error::PairsError;

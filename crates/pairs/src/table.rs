@@ -1,0 +1,268 @@
+//! Pair tables: parquet files with one row per pair (apache `parquet` crate, no arrow).
+//!
+//! Schema (all columns REQUIRED; message `geloc_pairs_v1`):
+//!
+//! | column | parquet type | meaning |
+//! |---|---|---|
+//! | `dataset` | BYTE_ARRAY (UTF8) | canonical dataset key (`co3d`, `scannetpp`, ...) |
+//! | `split` | BYTE_ARRAY (UTF8) | split (`train`, `val`, `test`, ...) |
+//! | `scene` | BYTE_ARRAY (UTF8) | scene name |
+//! | `view_a`, `view_b` | BYTE_ARRAY (UTF8) | view ids; mined pairs have `view_a < view_b` |
+//! | `overlap_ab`, `overlap_ba` | DOUBLE | covisibility a->b and b->a (NaN: not computed) |
+//! | `corr_ab`, `corr_ba` | INT32 | depth-tested stride-8 correspondences a->b, b->a |
+//! | `buckets` | INT32 | buckets both views serve: bit i = `Bucket::LANDSCAPE[i]` (bit 0 = 512x384 ... bit 4 = 512x160) |
+//! | `source` | BYTE_ARRAY (UTF8) | `mined` or `imported` |
+//! | `rotation_deg` | DOUBLE | relative rotation angle, degrees (NaN: unknown) |
+//! | `baseline` | DOUBLE | distance between camera centres, scene units (NaN: unknown) |
+//! | `score` | DOUBLE | the upstream pair file's score column (NaN: none) |
+//!
+//! Rows are written sorted by (dataset, split, scene, view_a, view_b, source) with zstd
+//! compression, in row groups of at most [`ROW_GROUP`] rows; the same rows give the same bytes.
+//! Files are written to `<path>.tmp` and renamed.
+
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, Int32Type};
+use parquet::file::properties::WriterProperties;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::writer::SerializedFileWriter;
+use parquet::record::RowAccessor;
+use parquet::schema::parser::parse_message_type;
+
+use crate::plan::{Catalog, SourcePairs};
+use crate::PairsError;
+
+/// Rows per parquet row group.
+pub const ROW_GROUP: usize = 1 << 20;
+
+/// The parquet schema of a pair table.
+pub const SCHEMA: &str = "message geloc_pairs_v1 {
+  REQUIRED BYTE_ARRAY dataset (UTF8);
+  REQUIRED BYTE_ARRAY split (UTF8);
+  REQUIRED BYTE_ARRAY scene (UTF8);
+  REQUIRED BYTE_ARRAY view_a (UTF8);
+  REQUIRED BYTE_ARRAY view_b (UTF8);
+  REQUIRED DOUBLE overlap_ab;
+  REQUIRED DOUBLE overlap_ba;
+  REQUIRED INT32 corr_ab;
+  REQUIRED INT32 corr_ba;
+  REQUIRED INT32 buckets;
+  REQUIRED BYTE_ARRAY source (UTF8);
+  REQUIRED DOUBLE rotation_deg;
+  REQUIRED DOUBLE baseline;
+  REQUIRED DOUBLE score;
+}";
+
+/// One row of a pair table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairRow {
+    /// Dataset key.
+    pub dataset: String,
+    /// Split.
+    pub split: String,
+    /// Scene.
+    pub scene: String,
+    /// First view id.
+    pub view_a: String,
+    /// Second view id.
+    pub view_b: String,
+    /// Overlap a -> b.
+    pub overlap_ab: f64,
+    /// Overlap b -> a.
+    pub overlap_ba: f64,
+    /// Correspondences a -> b.
+    pub corr_ab: u32,
+    /// Correspondences b -> a.
+    pub corr_ba: u32,
+    /// Bucket mask.
+    pub buckets: u8,
+    /// `mined` or `imported`.
+    pub source: String,
+    /// Rotation angle, degrees.
+    pub rotation_deg: f64,
+    /// Baseline.
+    pub baseline: f64,
+    /// Upstream score.
+    pub score: f64,
+}
+
+impl PairRow {
+    fn key(&self) -> (&str, &str, &str, &str, &str, &str) {
+        (&self.dataset, &self.split, &self.scene, &self.view_a, &self.view_b, &self.source)
+    }
+}
+
+fn table_err(path: &Path, reason: impl std::fmt::Display) -> PairsError {
+    PairsError::Table { path: path.to_path_buf(), reason: reason.to_string() }
+}
+
+/// Sort rows into table order.
+pub fn sort_rows(rows: &mut [PairRow]) {
+    rows.sort_by(|a, b| a.key().cmp(&b.key()));
+}
+
+/// Write `rows` (sorted here) to `path`.
+pub fn write_table(path: &Path, rows: &mut [PairRow]) -> Result<(), PairsError> {
+    sort_rows(rows);
+    let schema = Arc::new(parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?);
+    let level = ZstdLevel::try_new(3).map_err(|e| table_err(path, e))?;
+    let props = Arc::new(
+        WriterProperties::builder()
+            .set_compression(Compression::ZSTD(level))
+            .set_created_by("geloc-pairs v1".to_string())
+            .build(),
+    );
+    let tmp = path.with_extension("parquet.tmp");
+    let file = File::create(&tmp).map_err(|source| PairsError::Io { path: tmp.clone(), source })?;
+    let mut w = SerializedFileWriter::new(file, schema, props).map_err(|e| table_err(path, e))?;
+    for chunk in rows.chunks(ROW_GROUP) {
+        let mut rg = w.next_row_group().map_err(|e| table_err(path, e))?;
+        let mut col = 0usize;
+        while let Some(mut c) = rg.next_column().map_err(|e| table_err(path, e))? {
+            let strings = |f: fn(&PairRow) -> &str| -> Vec<ByteArray> {
+                chunk.iter().map(|r| ByteArray::from(f(r).as_bytes().to_vec())).collect()
+            };
+            let doubles = |f: fn(&PairRow) -> f64| -> Vec<f64> { chunk.iter().map(f).collect() };
+            let ints = |f: fn(&PairRow) -> i32| -> Vec<i32> { chunk.iter().map(f).collect() };
+            let r = match col {
+                0 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.dataset), None, None),
+                1 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.split), None, None),
+                2 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.scene), None, None),
+                3 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.view_a), None, None),
+                4 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.view_b), None, None),
+                5 => c.typed::<DoubleType>().write_batch(&doubles(|r| r.overlap_ab), None, None),
+                6 => c.typed::<DoubleType>().write_batch(&doubles(|r| r.overlap_ba), None, None),
+                7 => {
+                    c.typed::<Int32Type>().write_batch(&ints(|r| clamp_i32(r.corr_ab)), None, None)
+                }
+                8 => {
+                    c.typed::<Int32Type>().write_batch(&ints(|r| clamp_i32(r.corr_ba)), None, None)
+                }
+                9 => {
+                    c.typed::<Int32Type>().write_batch(&ints(|r| i32::from(r.buckets)), None, None)
+                }
+                10 => c.typed::<ByteArrayType>().write_batch(&strings(|r| &r.source), None, None),
+                11 => c.typed::<DoubleType>().write_batch(&doubles(|r| r.rotation_deg), None, None),
+                12 => c.typed::<DoubleType>().write_batch(&doubles(|r| r.baseline), None, None),
+                _ => c.typed::<DoubleType>().write_batch(&doubles(|r| r.score), None, None),
+            };
+            r.map_err(|e| table_err(path, e))?;
+            c.close().map_err(|e| table_err(path, e))?;
+            col += 1;
+        }
+        rg.close().map_err(|e| table_err(path, e))?;
+    }
+    w.close().map_err(|e| table_err(path, e))?;
+    std::fs::rename(&tmp, path)
+        .map_err(|source| PairsError::Io { path: path.to_path_buf(), source })
+}
+
+fn clamp_i32(v: u32) -> i32 {
+    i32::try_from(v).unwrap_or(i32::MAX)
+}
+
+/// Read a pair table written by [`write_table`] (the schema is checked column by column).
+pub fn read_table(path: &Path) -> Result<Vec<PairRow>, PairsError> {
+    let file =
+        File::open(path).map_err(|source| PairsError::Io { path: path.to_path_buf(), source })?;
+    let reader = SerializedFileReader::new(file).map_err(|e| table_err(path, e))?;
+    let expected = parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?;
+    let got = reader.metadata().file_metadata().schema();
+    if got.get_fields() != expected.get_fields() {
+        return Err(table_err(
+            path,
+            "schema differs from geloc_pairs_v1 (see geloc_pairs::table::SCHEMA)",
+        ));
+    }
+    let n = reader.metadata().file_metadata().num_rows();
+    let mut rows = Vec::with_capacity(usize::try_from(n).unwrap_or(0).min(1 << 24));
+    let iter = reader.get_row_iter(None).map_err(|e| table_err(path, e))?;
+    for (i, row) in iter.enumerate() {
+        let row = row.map_err(|e| table_err(path, format!("row {i}: {e}")))?;
+        let e = |e: parquet::errors::ParquetError| table_err(path, format!("row {i}: {e}"));
+        let s = |j: usize| row.get_string(j).cloned().map_err(e);
+        let u = |j: usize| -> Result<u32, PairsError> {
+            let v = row.get_int(j).map_err(e)?;
+            u32::try_from(v).map_err(|_| table_err(path, format!("row {i}: negative count {v}")))
+        };
+        let buckets = row.get_int(9).map_err(e)?;
+        rows.push(PairRow {
+            dataset: s(0)?,
+            split: s(1)?,
+            scene: s(2)?,
+            view_a: s(3)?,
+            view_b: s(4)?,
+            overlap_ab: row.get_double(5).map_err(e)?,
+            overlap_ba: row.get_double(6).map_err(e)?,
+            corr_ab: u(7)?,
+            corr_ba: u(8)?,
+            buckets: u8::try_from(buckets)
+                .ok()
+                .filter(|b| *b < 32)
+                .ok_or_else(|| table_err(path, format!("row {i}: bucket mask {buckets} > 31")))?,
+            source: s(10)?,
+            rotation_deg: row.get_double(11).map_err(e)?,
+            baseline: row.get_double(12).map_err(e)?,
+            score: row.get_double(13).map_err(e)?,
+        });
+    }
+    Ok(rows)
+}
+
+/// Group table rows into plan sources by (dataset, split), in table order; the fingerprint of
+/// a source is xxh3 of its rows' keys and masks.
+pub fn catalog_from_rows(rows: &[PairRow]) -> Catalog {
+    let mut out = Catalog::new();
+    let mut text: std::collections::BTreeMap<(String, String), Vec<u8>> = Default::default();
+    for r in rows {
+        let key = (r.dataset.clone(), r.split.clone());
+        out.entry(key.clone())
+            .or_insert_with(|| SourcePairs { masks: Vec::new(), fingerprint: 0 })
+            .masks
+            .push(r.buckets);
+        let t = text.entry(key).or_default();
+        for f in [&r.scene, &r.view_a, &r.view_b, &r.source] {
+            t.extend_from_slice(f.as_bytes());
+            t.push(0);
+        }
+        t.push(r.buckets);
+    }
+    for (k, t) in text {
+        if let Some(s) = out.get_mut(&k) {
+            s.fingerprint = xxhash_rust::xxh3::xxh3_64(&t);
+        }
+    }
+    out
+}
+
+/// Table rows (`source = "mined"`, score NaN) for pairs mined in `scene`.
+pub fn rows_from_mined(
+    scene: &dyn crate::views::SceneViews,
+    split: &str,
+    pairs: &[crate::mine::MinedPair],
+) -> Result<Vec<PairRow>, PairsError> {
+    pairs
+        .iter()
+        .map(|p| {
+            Ok(PairRow {
+                dataset: scene.dataset().to_string(),
+                split: split.to_string(),
+                scene: scene.scene().to_string(),
+                view_a: scene.meta(p.a)?.id.clone(),
+                view_b: scene.meta(p.b)?.id.clone(),
+                overlap_ab: p.overlap_ab,
+                overlap_ba: p.overlap_ba,
+                corr_ab: p.corr_ab,
+                corr_ba: p.corr_ba,
+                buckets: p.buckets,
+                source: "mined".to_string(),
+                rotation_deg: p.rotation_deg,
+                baseline: p.baseline,
+                score: f64::NAN,
+            })
+        })
+        .collect()
+}
