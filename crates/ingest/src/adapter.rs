@@ -208,6 +208,7 @@ impl Registry {
         BUILTIN.get_or_init(|| {
             let mut r = Registry::new();
             let builtins: Vec<Arc<dyn Adapter>> = vec![
+                Arc::new(crate::adapters::arkitscenes::ArkitScenes),
                 Arc::new(crate::adapters::co3d::Co3d),
                 Arc::new(crate::adapters::megadepth::MegaDepth),
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),

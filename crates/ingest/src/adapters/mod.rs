@@ -1,5 +1,6 @@
 //! Built-in dataset adapters, one file each (see [`crate::adapter`] for the contract).
 
+pub mod arkitscenes;
 pub mod co3d;
 pub mod megadepth;
 pub(crate) mod part1_util;

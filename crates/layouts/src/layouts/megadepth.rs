@@ -22,8 +22,8 @@ use std::path::Path;
 use geloc_synth::{Rig, Scene, SceneSpec};
 
 use super::part1_util::{
-    cam_from_world_rt, jpeg_rgb, k4, scene_seed, write, write_gt_depth, write_gt_scene, GtFrame,
-    GtScene,
+    cam_from_world_rt, jpeg_rgb, k4, quat_from_rot, scene_seed, write, write_gt_depth,
+    write_gt_scene, GtFrame, GtScene,
 };
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
@@ -45,27 +45,6 @@ pub fn sfm_scale(k: usize) -> f64 {
 /// Image file name of frame `i` (Flickr-style, as in MegaDepth).
 pub fn image_name(i: usize) -> String {
     format!("{:010}_{:010x}_o.jpg", 1_000_000 + 37 * i, 0x5eed_0000_u64 + 977 * i as u64)
-}
-
-/// Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method).
-fn quat_from_rot(r: &[[f64; 3]; 3]) -> [f64; 4] {
-    let tr = r[0][0] + r[1][1] + r[2][2];
-    let q = if tr > 0.0 {
-        let s = (tr + 1.0).sqrt() * 2.0;
-        [0.25 * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s]
-    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
-        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
-        [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
-    } else if r[1][1] > r[2][2] {
-        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
-        [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
-    } else {
-        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
-        [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
-    };
-    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
-    [sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n]
 }
 
 /// One image of the COLMAP model: (id, qvec, tvec, camera id, name).

@@ -1,6 +1,7 @@
 //! The built-in layout writers, one module per dataset.
 //! Add a writer: a module here, and one line in [`all`].
 
+pub mod arkitscenes;
 pub mod co3d;
 pub mod megadepth;
 pub(crate) mod part1_util;
@@ -13,6 +14,7 @@ use crate::Layout;
 /// Every built-in writer (unsorted; [`crate::registry`] sorts).
 pub fn all() -> Vec<Box<dyn Layout>> {
     vec![
+        Box::new(arkitscenes::ArkitScenes),
         Box::new(co3d::Co3d),
         Box::new(megadepth::MegaDepth),
         Box::new(blendedmvs::BlendedMvs),

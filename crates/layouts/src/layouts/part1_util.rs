@@ -57,7 +57,6 @@ fn png_bytes(
 }
 
 /// RGB8 PNG.
-#[allow(dead_code)] // used by the ARKitScenes writer
 pub fn png_rgb(width: usize, height: usize, rgb: &[u8]) -> Result<Vec<u8>, LayoutError> {
     png_bytes(width, height, png::ColorType::Rgb, png::BitDepth::Eight, rgb)
 }
@@ -195,4 +194,25 @@ pub fn cam_from_world_rt(pose: &WorldFromCam) -> ([[f64; 3]; 3], [f64; 3]) {
         t[i] = -(0..3).map(|j| r[i][j] * m[(j, 3)]).sum::<f64>();
     }
     (r, t)
+}
+
+/// Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method).
+pub fn quat_from_rot(r: &[[f64; 3]; 3]) -> [f64; 4] {
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr > 0.0 {
+        let s = (tr + 1.0).sqrt() * 2.0;
+        [0.25 * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s]
+    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
+        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+        [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
+    } else if r[1][1] > r[2][2] {
+        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+        [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
+    } else {
+        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+        [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
+    };
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+    [sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n]
 }
