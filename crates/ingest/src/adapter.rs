@@ -213,6 +213,7 @@ impl Registry {
                 Arc::new(crate::adapters::megadepth::MegaDepth),
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),
                 Arc::new(crate::adapters::habitat::Habitat),
+                Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),
                 Arc::new(crate::adapters::realestate10k::RealEstate10K),
             ];
             for a in builtins {

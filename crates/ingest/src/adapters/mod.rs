@@ -6,5 +6,6 @@ pub mod megadepth;
 pub(crate) mod part1_util;
 pub mod blendedmvs;
 pub mod habitat;
+pub mod staticthings3d;
 pub(crate) mod part2_util;
 pub mod realestate10k;

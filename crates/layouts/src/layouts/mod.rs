@@ -8,6 +8,7 @@ pub(crate) mod part1_util;
 pub(crate) mod part2_util;
 pub mod blendedmvs;
 pub mod habitat;
+pub mod staticthings3d;
 
 use crate::Layout;
 
@@ -19,5 +20,6 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(megadepth::MegaDepth),
         Box::new(blendedmvs::BlendedMvs),
         Box::new(habitat::Habitat),
+        Box::new(staticthings3d::StaticThings3D),
     ]
 }
