@@ -1,18 +1,21 @@
 //! Dataset manifests (`manifests/<name>.toml`): split rules, scene selection, preprocessing
 //! parameters and view-store options, plus their hashes (docs/VIEW_STORE.md documents the
-//! schema).
+//! schema). Every key is recorded and hashed; geloc acts on these, and lists the others as
+//! uninterpreted (adapter-level parameters such as pair rules):
 //!
 //! ```toml
-//! name = "megadepth"                 # required, must equal `--dataset`
+//! name = "megadepth"                 # or `dataset = ...`; must equal `--dataset`
 //! description = "MegaDepth v1"       # optional
+//! metric = false                     # optional; must agree with the adapter
+//! has_depth = true                   # optional; must agree with the adapter
 //!
 //! [split]
 //! default = "train"                  # split of scenes no rule matches (default "train")
-//! [[split.rule]]                     # first matching rule wins
-//! name = "val"
-//! prefixes = ["0015", "0022"]        # any of: scenes, prefixes, hex_mod (a rule matches if
-//! # scenes = ["0015"]                #   any of its criteria matches)
-//! # hex_mod = { digits = 16, modulus = 10, remainder = 0 }
+//! val_scene_prefixes = ["0015", "0022"]  # shorthand: <split>_scene_prefixes, <split>_scenes,
+//! # val_hex_mod = { digits = 16, modulus = 10, remainder = 0 }   # <split>_hex_mod
+//! [[split.rule]]                     # explicit rules, tried first in file order; a rule
+//! name = "test"                      #   matches if any of its criteria matches
+//! scenes = ["0001"]                  # exact ids; also prefixes = [...], hex_mod = {...}
 //!
 //! [selection]
 //! splits = ["train", "val"]          # splits to ingest (default: all)
@@ -21,7 +24,7 @@
 //! [preprocessing]                    # free-form; recorded in store.json and every record
 //! min_valid_depth = 1
 //!
-//! [store]
+//! [store]                            # strict: unknown keys are errors
 //! rgb = "source"                     # or "jpeg_from_png"
 //! jpeg_quality = 95                  # with "jpeg_from_png"
 //! shard_mb = 256
@@ -183,27 +186,31 @@ impl Default for StoreSection {
     }
 }
 
-/// A parsed manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A parsed manifest. Every key is recorded (in [`DatasetManifest::raw`], hashed); the keys
+/// geloc acts on are parsed into the typed fields, the others are listed in
+/// [`DatasetManifest::uninterpreted`] (adapter-level parameters such as pair rules).
+#[derive(Debug, Clone, PartialEq)]
 pub struct DatasetManifest {
-    /// Dataset (adapter) name.
+    /// Dataset (adapter) name (`name` or `dataset`).
     pub name: String,
     /// Free text.
-    #[serde(default)]
     pub description: Option<String>,
+    /// The dataset's `metric` flag, if the manifest states it (checked against the adapter).
+    pub metric: Option<bool>,
+    /// The dataset's `has_depth` flag, if stated (checked against the adapter).
+    pub has_depth: Option<bool>,
     /// Split rules.
-    #[serde(default)]
     pub split: Splits,
     /// Scene selection.
-    #[serde(default)]
     pub selection: Selection,
     /// Free-form preprocessing parameters.
-    #[serde(default)]
     pub preprocessing: BTreeMap<String, serde_json::Value>,
     /// View-store options.
-    #[serde(default)]
     pub store: StoreSection,
+    /// The whole manifest as JSON (sorted keys).
+    pub raw: serde_json::Value,
+    /// Dotted keys recorded but not acted on by geloc, sorted.
+    pub uninterpreted: Vec<String>,
 }
 
 /// A manifest with its hashes.
@@ -217,13 +224,127 @@ pub struct LoadedManifest {
     pub info: ManifestInfo,
 }
 
+fn want_str(v: &toml::Value, key: &str) -> Result<String, String> {
+    v.as_str().map(str::to_owned).ok_or_else(|| format!("{key}: expected a string, got {v}"))
+}
+
+fn want_bool(v: &toml::Value, key: &str) -> Result<bool, String> {
+    v.as_bool().ok_or_else(|| format!("{key}: expected true or false, got {v}"))
+}
+
+fn want_strings(v: &toml::Value, key: &str) -> Result<Vec<String>, String> {
+    let arr = v.as_array().ok_or_else(|| format!("{key}: expected an array of strings"))?;
+    arr.iter().enumerate().map(|(i, x)| want_str(x, &format!("{key}[{i}]"))).collect()
+}
+
+fn want_table<'a>(v: &'a toml::Value, key: &str) -> Result<&'a toml::Table, String> {
+    v.as_table().ok_or_else(|| format!("{key}: expected a table"))
+}
+
+fn parse_split(t: &toml::Table, other: &mut Vec<String>) -> Result<Splits, String> {
+    let mut out = Splits::default();
+    let mut short: Vec<SplitRule> = Vec::new();
+    for (k, v) in t {
+        let key = format!("split.{k}");
+        let rule = |name: &str| SplitRule {
+            name: name.to_owned(),
+            scenes: Vec::new(),
+            prefixes: Vec::new(),
+            hex_mod: None,
+        };
+        if k == "default" {
+            out.default = want_str(v, &key)?;
+        } else if k == "rule" {
+            let arr = v.as_array().ok_or_else(|| format!("{key}: expected [[split.rule]]"))?;
+            for (i, r) in arr.iter().enumerate() {
+                let r: SplitRule =
+                    r.clone().try_into().map_err(|e| format!("split.rule[{i}]: {e}"))?;
+                out.rules.push(r);
+            }
+        } else if let Some(name) = k.strip_suffix("_scene_prefixes") {
+            short.push(SplitRule { prefixes: want_strings(v, &key)?, ..rule(name) });
+        } else if let Some(name) = k.strip_suffix("_scenes") {
+            short.push(SplitRule { scenes: want_strings(v, &key)?, ..rule(name) });
+        } else if let Some(name) = k.strip_suffix("_hex_mod") {
+            let h: HexMod = v.clone().try_into().map_err(|e| format!("{key}: {e}"))?;
+            short.push(SplitRule { hex_mod: Some(h), ..rule(name) });
+        } else {
+            other.push(key);
+        }
+    }
+    // Explicit rules first (in file order), then the shorthand keys (in key order).
+    out.rules.extend(short);
+    Ok(out)
+}
+
+fn parse_selection(t: &toml::Table, other: &mut Vec<String>) -> Result<Selection, String> {
+    let mut out = Selection::default();
+    for (k, v) in t {
+        let key = format!("selection.{k}");
+        match k.as_str() {
+            "splits" => out.splits = Some(want_strings(v, &key)?),
+            "exclude_scenes" => out.exclude_scenes = want_strings(v, &key)?,
+            _ => other.push(key),
+        }
+    }
+    Ok(out)
+}
+
 impl DatasetManifest {
     /// Parse TOML text; `path` is used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ManifestError> {
         let invalid = |detail: String| ManifestError::Invalid { path: path.to_path_buf(), detail };
-        let m: DatasetManifest = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        let table: toml::Table = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        let m = Self::from_table(&table).map_err(invalid)?;
         m.validate().map_err(invalid)?;
         Ok(m)
+    }
+
+    fn from_table(t: &toml::Table) -> Result<Self, String> {
+        let mut other = Vec::new();
+        let (mut name, mut description, mut metric, mut has_depth) = (None, None, None, None);
+        let (mut split, mut selection) = (Splits::default(), Selection::default());
+        let (mut preprocessing, mut store) = (BTreeMap::new(), StoreSection::default());
+        for (k, v) in t {
+            match k.as_str() {
+                "name" | "dataset" => {
+                    let n = want_str(v, k)?;
+                    if name.as_ref().is_some_and(|m| *m != n) {
+                        return Err(format!("{k}: {n:?} disagrees with the other name key"));
+                    }
+                    name = Some(n);
+                }
+                "description" => description = Some(want_str(v, k)?),
+                "metric" => metric = Some(want_bool(v, k)?),
+                "has_depth" => has_depth = Some(want_bool(v, k)?),
+                "split" => split = parse_split(want_table(v, k)?, &mut other)?,
+                "selection" => selection = parse_selection(want_table(v, k)?, &mut other)?,
+                "preprocessing" => {
+                    let tbl = want_table(v, k)?;
+                    for (pk, pv) in tbl {
+                        let j = serde_json::to_value(pv).map_err(|e| format!("{k}.{pk}: {e}"))?;
+                        preprocessing.insert(pk.clone(), j);
+                    }
+                }
+                "store" => store = v.clone().try_into().map_err(|e| format!("store: {e}"))?,
+                _ => other.push(k.clone()),
+            }
+        }
+        let name = name.ok_or("name: missing (or `dataset`)")?;
+        let raw = serde_json::to_value(t).map_err(|e| format!("not representable as JSON: {e}"))?;
+        other.sort();
+        Ok(DatasetManifest {
+            name,
+            description,
+            metric,
+            has_depth,
+            split,
+            selection,
+            preprocessing,
+            store,
+            raw,
+            uninterpreted: other,
+        })
     }
 
     fn validate(&self) -> Result<(), String> {
@@ -243,8 +364,9 @@ impl DatasetManifest {
             if let Some(h) = &r.hex_mod {
                 if !(1..=16).contains(&h.digits) || h.modulus == 0 || h.remainder >= h.modulus {
                     return Err(format!(
-                        "split.rule[{i}].hex_mod: need 1 <= digits <= 16, modulus > 0, \
-                         remainder < modulus (got {h:?})"
+                        "split rule {:?} hex_mod: need 1 <= digits <= 16, modulus > 0, \
+                         remainder < modulus (got {h:?})",
+                        r.name
                     ));
                 }
             }
@@ -283,10 +405,10 @@ impl DatasetManifest {
         Ok(LoadedManifest { path: path.to_path_buf(), manifest, info })
     }
 
-    /// Compact JSON with sorted keys: what the configuration hash covers (comments and
-    /// formatting of the TOML do not change it).
+    /// Compact JSON of the whole manifest with sorted keys: what the configuration hash
+    /// covers (comments and formatting of the TOML do not change it).
     pub fn canonical_json(&self) -> String {
-        serde_json::to_value(self).map(|v| v.to_string()).unwrap_or_default()
+        self.raw.to_string()
     }
 
     /// The split of `scene`.
@@ -372,6 +494,29 @@ shard_mb = 8
     }
 
     #[test]
+    fn shorthand_split_keys_and_uninterpreted_keys() {
+        let t = r#"
+dataset = "megadepth"
+metric = false
+[split]
+val_scene_prefixes = ["0015", "0022"]
+train = "all_other_scenes"
+[selection]
+pairs_file = "megadepth_pairs.npz"
+[pairs]
+max_delta = 30
+"#;
+        let m = DatasetManifest::parse(t, Path::new("m.toml")).unwrap();
+        assert_eq!((m.name.as_str(), m.metric, m.has_depth), ("megadepth", Some(false), None));
+        assert_eq!(m.split_of("0015/dense0"), "val");
+        assert_eq!(m.split_of("0016/dense0"), "train");
+        assert_eq!(m.uninterpreted, vec!["pairs", "selection.pairs_file", "split.train"]);
+        assert!(m.canonical_json().contains("\"max_delta\":30"));
+        let both = "name = \"a\"\ndataset = \"b\"\n";
+        assert!(DatasetManifest::parse(both, Path::new("m.toml")).is_err());
+    }
+
+    #[test]
     fn hashes_ignore_comments_but_not_content() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.toml");
@@ -390,13 +535,17 @@ shard_mb = 8
     #[test]
     fn bad_manifests_name_the_key() {
         let p = Path::new("bad.toml");
-        let e = DatasetManifest::parse("name = \"x\"\nbogus = 1\n", p).unwrap_err().to_string();
-        assert!(e.contains("bad.toml") && e.contains("bogus"), "{e}");
+        let e = DatasetManifest::parse("name = 1\n", p).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("name: expected a string"), "{e}");
+        let e = DatasetManifest::parse("description = \"d\"\n", p).unwrap_err().to_string();
+        assert!(e.contains("name: missing"), "{e}");
+        let e = DatasetManifest::parse("name = \"x\"\n[store]\nbogus = 1\n", p).unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
         let e = DatasetManifest::parse("name = \"x\"\n[[split.rule]]\nname = \"val\"\n", p)
             .unwrap_err()
             .to_string();
         assert!(e.contains("split.rule[0]"), "{e}");
-        let t = "name = \"x\"\n[[split.rule]]\nname = \"v\"\nhex_mod = { digits = 40, modulus = 10, remainder = 0 }\n";
+        let t = "name = \"x\"\n[split]\nv_hex_mod = { digits = 40, modulus = 10, remainder = 0 }\n";
         assert!(DatasetManifest::parse(t, p).unwrap_err().to_string().contains("hex_mod"));
         let e = DatasetManifest::parse("name = \"x\"\n[store]\njpeg_quality = 0\n", p).unwrap_err();
         assert!(e.to_string().contains("jpeg_quality"));

@@ -109,6 +109,16 @@ pub enum IngestError {
         /// The adapter.
         expected: String,
     },
+    /// The manifest states a dataset flag that the adapter contradicts.
+    #[error("{}: manifest says {key} = {}, the adapter says {actual}", path.display(), !actual)]
+    ManifestFlag {
+        /// Manifest path.
+        path: PathBuf,
+        /// `metric` or `has_depth`.
+        key: &'static str,
+        /// The adapter's value.
+        actual: bool,
+    },
     /// `strict` stopped the run at this skip (nothing committed; log written).
     #[error("--strict: stopped at the first skip: scene {:?} frame {:?}: {} ({}): {}",
         entry.scene, entry.frame_id, entry.reason, entry.file, entry.detail)]
@@ -186,6 +196,15 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
                 expected: adapter.name().to_owned(),
             });
         }
+        let flags = [
+            ("metric", m.manifest.metric, adapter.metric()),
+            ("has_depth", m.manifest.has_depth, adapter.has_depth()),
+        ];
+        for (key, stated, actual) in flags {
+            if stated.is_some_and(|s| s != actual) {
+                return Err(IngestError::ManifestFlag { path: m.path.clone(), key, actual });
+            }
+        }
     }
     let mut listed = adapter.list_scenes(&opts.root, &opts.limits)?;
     listed.sort();
@@ -212,10 +231,7 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
             (s, split)
         })
         .collect();
-    let store = opts
-        .store
-        .or_else(|| m.map(DatasetManifest::store_options))
-        .unwrap_or_default();
+    let store = opts.store.or_else(|| m.map(DatasetManifest::store_options)).unwrap_or_default();
     let params = m.map_or_else(|| serde_json::json!({}), DatasetManifest::preprocessing_json);
     let names: Vec<&str> = selected.iter().map(|(s, _)| s.name.as_str()).collect();
     let config = serde_json::json!({
@@ -228,16 +244,7 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
         "preprocessing": params,
     });
     let config_xxh3 = config_hash(&config);
-    Ok(Plan {
-        listed: n_listed,
-        selected,
-        missing,
-        manifest,
-        store,
-        params,
-        config,
-        config_xxh3,
-    })
+    Ok(Plan { listed: n_listed, selected, missing, manifest, store, params, config, config_xxh3 })
 }
 
 /// One scene read (and, unless dry, encoded).
@@ -347,10 +354,8 @@ fn progress_bar(show: bool, n: u64) -> indicatif::ProgressBar {
     if !show {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(n),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
+    let bar =
+        indicatif::ProgressBar::with_draw_target(Some(n), indicatif::ProgressDrawTarget::stderr());
     if let Ok(style) = indicatif::ProgressStyle::with_template(
         "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} scenes, {msg} ({eta})",
     ) {
@@ -365,9 +370,8 @@ pub fn dry_run(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<DryRunRepo
     let (pool, window) = pool(opts)?;
     let bar = progress_bar(opts.progress, plan.selected.len() as u64);
     let mut scenes = Vec::with_capacity(plan.selected.len());
-    let work = |i: usize| {
-        plan.selected.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, false))
-    };
+    let work =
+        |i: usize| plan.selected.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, false));
     let mut consume = |i: usize, r: Option<SceneResult>| -> Result<bool, IngestError> {
         if let (Some(r), Some((s, split))) = (r, plan.selected.get(i)) {
             scenes.push(DryScene {
@@ -485,12 +489,7 @@ pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestRepor
             .and_then(|(_, split)| split.clone())
     };
     let meta = writer.finish(meta, split_of, opts.fsync)?;
-    Ok(IngestReport {
-        meta,
-        log,
-        resumed_scenes: start as u64,
-        resumed_records: rp.records,
-    })
+    Ok(IngestReport { meta, log, resumed_scenes: start as u64, resumed_records: rp.records })
 }
 
 /// Whether `dir` holds shards of a view store (committed or not).

@@ -93,7 +93,8 @@ pub(crate) fn drop_kept<'a>(
         return Err(mismatch(out, d));
     };
     if last != Some(&(v.scene.clone(), v.frame_id.clone())) {
-        let d = format!("stored view {n} is {last:?}, the input's is ({}, {})", v.scene, v.frame_id);
+        let d =
+            format!("stored view {n} is {last:?}, the input's is ({}, {})", v.scene, v.frame_id);
         return Err(mismatch(out, d));
     }
     Ok(&views[n..])

@@ -25,7 +25,9 @@ pub mod writer;
 
 pub use reader::{SceneViews, ViewStoreReader};
 pub use rgb::{Rgb8, RgbEncoding, RgbPolicy};
-pub use writer::{encode_view, EncodeError, EncodedView, ResumePoint, StoreOptions, ViewStoreWriter};
+pub use writer::{
+    encode_view, EncodeError, EncodedView, ResumePoint, StoreOptions, ViewStoreWriter,
+};
 
 /// Name of the shard schema of view records (changes when the record layout changes).
 pub const VIEW_SCHEMA_NAME: &str = "geloc-views-v1";
@@ -208,9 +210,8 @@ pub struct StoredView {
 impl StoredView {
     /// Decode the image to 8-bit RGB (bounded by `max_pixels`).
     pub fn decode_rgb8(&self, max_pixels: u64) -> Result<Rgb8, StoreError> {
-        rgb::decode_rgb8(&self.rgb, self.rgb_encoding, max_pixels).map_err(|detail| {
-            StoreError::Image { key: self.key.clone(), detail }
-        })
+        rgb::decode_rgb8(&self.rgb, self.rgb_encoding, max_pixels)
+            .map_err(|detail| StoreError::Image { key: self.key.clone(), detail })
     }
 }
 

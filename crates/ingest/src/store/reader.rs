@@ -35,8 +35,7 @@ pub fn load_meta(dir: &Path) -> Result<StoreMeta, StoreError> {
     }
     let bytes =
         std::fs::read(&path).map_err(|source| StoreError::Io { path: path.clone(), source })?;
-    let meta: StoreMeta =
-        serde_json::from_slice(&bytes).map_err(|e| bad(format!("JSON: {e}")))?;
+    let meta: StoreMeta = serde_json::from_slice(&bytes).map_err(|e| bad(format!("JSON: {e}")))?;
     if meta.format != STORE_FORMAT || meta.version != 1 || meta.schema != VIEW_SCHEMA_NAME {
         return Err(bad(format!(
             "unsupported store {:?} version {} schema {:?}",
@@ -191,9 +190,8 @@ pub fn decode_record(shard: &Path, rec: &Record<'_>) -> Result<StoredView, Store
         field,
         detail,
     };
-    let text = |name: &str| -> Result<String, StoreError> {
-        Ok(rec.field(name)?.utf8()?.into_owned())
-    };
+    let text =
+        |name: &str| -> Result<String, StoreError> { Ok(rec.field(name)?.utf8()?.into_owned()) };
     let dataset = text("dataset")?;
     let scene = text("scene")?;
     let frame_id = text("frame_id")?;
@@ -234,13 +232,16 @@ pub fn decode_record(shard: &Path, rec: &Record<'_>) -> Result<StoredView, Store
     };
     let k = rec.field("intrinsics")?.to_vec::<f64>()?;
     let intrinsics = match k.as_slice() {
-        [fx, fy, cx, cy] => Intrinsics::new(*fx, *fy, *cx, *cy)
-            .map_err(|e| bad("intrinsics", e.to_string()))?,
+        [fx, fy, cx, cy] => {
+            Intrinsics::new(*fx, *fy, *cx, *cy).map_err(|e| bad("intrinsics", e.to_string()))?
+        }
         _ => return Err(bad("intrinsics", format!("{} values", k.len()))),
     };
     let m = rec.field("world_from_cam")?.to_vec::<f64>()?;
-    let matrix: [f64; 16] =
-        m.as_slice().try_into().map_err(|_| bad("world_from_cam", format!("{} values", m.len())))?;
+    let matrix: [f64; 16] = m
+        .as_slice()
+        .try_into()
+        .map_err(|_| bad("world_from_cam", format!("{} values", m.len())))?;
     let world_from_cam = WorldFromCam::from_matrix4(&Matrix4::from_row_slice(&matrix))
         .map_err(|e| bad("world_from_cam", e.to_string()))?;
     Ok(StoredView {

@@ -84,7 +84,8 @@ pub struct Rgb8 {
 /// Decode `bytes` to RGB8, refusing images of more than `max_pixels` pixels before
 /// allocating. Errors are the decoder's message.
 pub fn decode_rgb8(bytes: &[u8], enc: RgbEncoding, max_pixels: u64) -> Result<Rgb8, String> {
-    let (_, w, h) = crate::formats::image_size::image_dimensions(bytes).map_err(|e| e.to_string())?;
+    let (_, w, h) =
+        crate::formats::image_size::image_dimensions(bytes).map_err(|e| e.to_string())?;
     let pixels = u64::from(w) * u64::from(h);
     if pixels > max_pixels {
         return Err(format!("{w}x{h} = {pixels} pixels exceeds the limit {max_pixels}"));
@@ -104,7 +105,8 @@ pub fn decode_rgb8(bytes: &[u8], enc: RgbEncoding, max_pixels: u64) -> Result<Rg
 /// Re-encode a decoded image as baseline JPEG at `quality`.
 pub fn encode_jpeg(img: &Rgb8, quality: u8) -> Result<Vec<u8>, String> {
     let mut out = Vec::new();
-    let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100));
+    let mut enc =
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100));
     enc.encode(&img.data, img.width, img.height, image::ExtendedColorType::Rgb8)
         .map_err(|e| e.to_string())?;
     Ok(out)
@@ -147,8 +149,13 @@ mod tests {
         let jpg = encode_jpeg(&img, 95).unwrap();
         let back = decode_rgb8(&jpg, RgbEncoding::Jpeg, 1 << 20).unwrap();
         assert_eq!((back.width, back.height), (37, 21));
-        let err: f64 = img.data.iter().zip(&back.data).map(|(a, b)| f64::from(a.abs_diff(*b))).sum();
-        assert!(err / (img.data.len() as f64) < 6.0, "mean abs error {}", err / img.data.len() as f64);
+        let err: f64 =
+            img.data.iter().zip(&back.data).map(|(a, b)| f64::from(a.abs_diff(*b))).sum();
+        assert!(
+            err / (img.data.len() as f64) < 6.0,
+            "mean abs error {}",
+            err / img.data.len() as f64
+        );
     }
 
     #[test]

@@ -87,8 +87,8 @@ pub fn encode_view(
     if key.len() > geloc_shard::schema::MAX_KEY_BYTES {
         return Err(enc_err("key_too_long", format!("key is {} bytes", key.len())));
     }
-    let (_, hw, hh) = image_dimensions(&view.rgb.bytes)
-        .map_err(|e| enc_err("bad_image", e.to_string()))?;
+    let (_, hw, hh) =
+        image_dimensions(&view.rgb.bytes).map_err(|e| enc_err("bad_image", e.to_string()))?;
     if (hw, hh) != (view.width, view.height) {
         let d = format!("image is {hw}x{hh}, the view says {}x{}", view.width, view.height);
         return Err(enc_err("rgb_size_mismatch", d));
@@ -117,7 +117,10 @@ pub fn encode_view(
                 return Err(enc_err("depth_size_mismatch", m));
             }
             if view.depth_source == DepthSource::None {
-                return Err(enc_err("depth_source_mismatch", "depth given with source none".into()));
+                return Err(enc_err(
+                    "depth_source_mismatch",
+                    "depth given with source none".into(),
+                ));
             }
             if let Some(bad) = d.data().iter().find(|v| !v.is_finite() || **v < 0.0) {
                 return Err(enc_err("invalid_depth", format!("depth value {bad}")));
@@ -168,7 +171,10 @@ pub fn encode_view(
     let record = built.map_err(|e| enc_err("record", e.to_string()))?;
     Ok(EncodedView {
         dataset: view.dataset.to_owned(),
-        scene: view.scene.clone(), frame_id: view.frame_id.clone(), record })
+        scene: view.scene.clone(),
+        frame_id: view.frame_id.clone(),
+        record,
+    })
 }
 
 /// What a resumed writer already holds.
@@ -209,7 +215,11 @@ impl ViewStoreWriter {
     /// uncommitted until [`ViewStoreWriter::finish`]) and keeps completed shards of an
     /// earlier run that verify with the view schema (see [`ViewStoreWriter::resume`]).
     /// `fsync = false` only in tests.
-    pub fn create(dir: impl AsRef<Path>, opts: &StoreOptions, fsync: bool) -> Result<Self, StoreError> {
+    pub fn create(
+        dir: impl AsRef<Path>,
+        opts: &StoreOptions,
+        fsync: bool,
+    ) -> Result<Self, StoreError> {
         let dir = dir.as_ref().to_path_buf();
         std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
         let meta = dir.join(STORE_META_NAME);
