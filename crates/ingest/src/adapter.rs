@@ -214,6 +214,7 @@ impl Registry {
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),
                 Arc::new(crate::adapters::habitat::Habitat),
                 Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),
+                Arc::new(crate::adapters::wildrgbd::WildRgbd::default()),
                 Arc::new(crate::adapters::realestate10k::RealEstate10K),
             ];
             for a in builtins {

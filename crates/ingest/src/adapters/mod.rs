@@ -7,5 +7,6 @@ pub(crate) mod part1_util;
 pub mod blendedmvs;
 pub mod habitat;
 pub mod staticthings3d;
+pub mod wildrgbd;
 pub(crate) mod part2_util;
 pub mod realestate10k;

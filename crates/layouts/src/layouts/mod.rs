@@ -9,6 +9,7 @@ pub(crate) mod part2_util;
 pub mod blendedmvs;
 pub mod habitat;
 pub mod staticthings3d;
+pub mod wildrgbd;
 
 use crate::Layout;
 
@@ -21,5 +22,6 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(blendedmvs::BlendedMvs),
         Box::new(habitat::Habitat),
         Box::new(staticthings3d::StaticThings3D),
+        Box::new(wildrgbd::WildRgbd),
     ]
 }
