@@ -267,13 +267,11 @@ fn make_record(
     };
     let meta = serde_json::to_string(&meta)
         .map_err(|e| TrainError::Source { key: key.into(), detail: format!("meta: {e}") })?;
-    let m = v.world_from_cam.matrix4();
-    let pose: Vec<f64> = (0..16).map(|i| m[(i / 4, i % 4)]).collect();
     let mut b = RecordBuilder::new(schema, key);
     b.bytes("jpeg", &jpeg)?
         .array("size", &[2], &[w as u32, h as u32])?
         .array("K", &[4], &[k.fx, k.fy, k.cx, k.cy])?
-        .array("world_from_cam", &[4, 4], &pose)?;
+        .array("world_from_cam", &[4, 4], &v.world_from_cam_rows)?;
     match opts.points {
         PointsDType::F32 => b.array("points", &[dims[0], dims[1], 3], &points)?,
         PointsDType::F16 => {
@@ -293,6 +291,10 @@ fn check_view(key: &str, v: &SourceView) -> Result<(), TrainError> {
     let n = v.width.checked_mul(v.height).and_then(|n| n.checked_mul(3));
     if n != Some(v.rgb.len()) {
         return Err(bad(format!("RGB has {} bytes for {}x{}x3", v.rgb.len(), v.width, v.height)));
+    }
+    let m = nalgebra::Matrix4::from_row_slice(&v.world_from_cam_rows);
+    if (m - v.world_from_cam.matrix4()).abs().max() > 1e-9 {
+        return Err(bad("world_from_cam_rows disagrees with world_from_cam".into()));
     }
     if let Some(d) = &v.depth {
         if (d.width(), d.height()) != (v.width, v.height) {

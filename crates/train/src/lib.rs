@@ -4,7 +4,8 @@
 //! * [`layout`]: the canonical stored image of a view and the exact crop rule per bucket,
 //!   [`CoverPolicy`] for views whose aspect ratio does not match a bucket.
 //! * [`schema`]: the record schema on the geloc-shard container.
-//! * [`source`]: what the builder reads ([`ViewSource`], [`PairSource`]);
+//! * [`source`]: what the builder reads ([`ViewSource`], [`PairSource`]); [`store_source`]:
+//!   the geloc-ingest view stores as a [`ViewSource`];
 //!   [`synthetic`]: implementations over `geloc-synth` scenes.
 //! * [`build`](mod@build): the builder ([`build()`], [`BuildOptions`]).
 //! * [`reader`]: [`TrainSet`] (views and pairs at a bucket); [`batch`]: [`PairBatch`] and
@@ -22,6 +23,7 @@ pub mod layout;
 pub mod reader;
 pub mod schema;
 pub mod source;
+pub mod store_source;
 pub mod synthetic;
 
 pub use batch::PairBatch;

@@ -21,6 +21,8 @@ pub struct SourceView {
     pub k: Intrinsics,
     /// Camera-to-world pose.
     pub world_from_cam: WorldFromCam,
+    /// The same pose as the source stores it: 4x4 row-major (written to the shard verbatim).
+    pub world_from_cam_rows: [f64; 16],
     /// Whether depth and translation are metric.
     pub metric: bool,
 }

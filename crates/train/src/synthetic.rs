@@ -67,6 +67,11 @@ impl ViewSource for SynthSource {
             .data
             .render_frame(i)
             .map_err(|e| TrainError::Source { key: key.into(), detail: e.to_string() })?;
+        let m = f.world_from_cam.matrix4();
+        let mut rows = [0f64; 16];
+        for (j, r) in rows.iter_mut().enumerate() {
+            *r = m[(j / 4, j % 4)];
+        }
         Ok(SourceView {
             rgb: f.rgb,
             width: f.width,
@@ -74,6 +79,7 @@ impl ViewSource for SynthSource {
             depth: sc.has_depth.then_some(f.depth),
             k: f.intrinsics,
             world_from_cam: f.world_from_cam,
+            world_from_cam_rows: rows,
             metric: sc.metric,
         })
     }
