@@ -215,7 +215,7 @@ impl Registry {
                 Arc::new(crate::adapters::habitat::Habitat),
                 Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),
                 Arc::new(crate::adapters::wildrgbd::WildRgbd::default()),
-                Arc::new(crate::adapters::realestate10k::RealEstate10K),
+                Arc::new(crate::adapters::realestate10k::RealEstate10K::new()),
             ];
             for a in builtins {
                 // Built-in names are distinct literals; a clash would be a programming error

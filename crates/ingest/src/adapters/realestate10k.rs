@@ -7,8 +7,21 @@
 //! <root>/frames/<split>/<clip_id>/<timestamp_us>.{jpg,jpeg,png}  frames at those timestamps
 //! ```
 //!
-//! `timestamp_us` is the first number of the camera line, written without padding. Views carry
-//! no depth (`has_depth = false`) and are not metric. Intrinsics are de-normalised for the
+//! `timestamp_us` is the first number of the camera line, written without padding (for
+//! example `frames/test/0bf152ef84195293/89889800.jpg`); no other naming (frame indices,
+//! zero-padded timestamps) is read. Views carry no depth (`has_depth = false`) and are not
+//! metric.
+//!
+//! Optionally a user-supplied depth folder (e.g. predicted depth) is attached
+//! ([`RealEstate10K::with_external_depth`]):
+//!
+//! ```text
+//! <depth_root>/<split>/<clip_id>/<timestamp_us>.{npy,exr}   f32 (or f64 / f16) z-depth, H x W
+//! ```
+//!
+//! Such views carry that depth flagged [`DepthSource::External`], `has_depth = true`, and are
+//! never metric; a frame whose depth file is missing or unreadable is a [`Skip`] with reason
+//! `missing_depth` / `bad_depth` (so a store never mixes views with and without depth). Intrinsics are de-normalised for the
 //! actual frame size and poses inverted from world-to-camera by `geloc_core::convert`
 //! (this file does no convention arithmetic). A frame without an image, or with an
 //! unreadable image or invalid camera, is reported as a [`Skip`], not an error.
@@ -18,17 +31,35 @@ use std::path::{Path, PathBuf};
 use geloc_core::convert::extrinsics::{world_from_cam_row_major_3x4, PoseDirection};
 use geloc_core::convert::re10k::intrinsics;
 
+use super::part2_util::{depth_f32, GROUND_TRUTH_DIR};
 use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
 };
 use crate::error::Format;
+use crate::formats::exr::read_exr_depth;
 use crate::formats::image_size::image_dimensions;
+use crate::formats::npy::read_npy;
 use crate::formats::re10k::read_re10k;
 use crate::limits::{read_file, Limits};
 
 /// The RealEstate10K adapter.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct RealEstate10K;
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RealEstate10K {
+    /// Root of a user-supplied depth folder (`<root>/<split>/<clip>/<timestamp_us>.{npy,exr}`).
+    pub external_depth: Option<PathBuf>,
+}
+
+impl RealEstate10K {
+    /// The adapter without depth (the dataset as released).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The adapter attaching depth from `depth_root` (flagged external, never metric).
+    pub fn with_external_depth(depth_root: impl Into<PathBuf>) -> Self {
+        Self { external_depth: Some(depth_root.into()) }
+    }
+}
 
 const NAME: &str = "realestate10k";
 const FRAME_EXTS: [&str; 3] = ["jpg", "jpeg", "png"];
@@ -73,7 +104,7 @@ impl Adapter for RealEstate10K {
     }
 
     fn has_depth(&self) -> bool {
-        false
+        self.external_depth.is_some()
     }
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
@@ -88,7 +119,7 @@ impl Adapter for RealEstate10K {
         let mut scenes = Vec::new();
         for split in sorted_entries(root)? {
             let Some(split_name) = split.file_name().and_then(|s| s.to_str()) else { continue };
-            if !split.is_dir() || split_name == "frames" {
+            if !split.is_dir() || split_name == "frames" || split_name == GROUND_TRUTH_DIR {
                 continue;
             }
             for f in sorted_entries(&split)? {
@@ -197,6 +228,18 @@ impl RealEstate10K {
                 )
             }
         };
+        let (depth, depth_source) = match &self.external_depth {
+            None => (None, DepthSource::None),
+            Some(root) => {
+                match external_depth(root, &scene.name, frame_id, (width, height), limits) {
+                    Ok(d) => (Some(d), DepthSource::External),
+                    Err((path, reason, detail)) => {
+                        return skip(&scene.name, frame_id, path, reason, detail)
+                    }
+                }
+            }
+        };
+        let has_depth = depth.is_some();
         SceneItem::View(Box::new(RawView {
             dataset: NAME,
             scene: scene.name.clone(),
@@ -204,13 +247,56 @@ impl RealEstate10K {
             rgb: RgbImage { bytes, encoding },
             width,
             height,
-            depth: None,
-            depth_source: DepthSource::None,
+            depth,
+            depth_source,
             intrinsics: k,
             world_from_cam: pose,
             metric: false,
-            has_depth: false,
+            has_depth,
             source: path,
         }))
     }
+}
+
+type DepthFault = (PathBuf, &'static str, String);
+
+/// Reads `<root>/<scene>/<frame>.{npy,exr}` as a depth map of the frame's size.
+fn external_depth(
+    root: &Path,
+    scene: &str,
+    frame: &str,
+    size: (u32, u32),
+    limits: &Limits,
+) -> Result<geloc_core::DepthMap, DepthFault> {
+    let base = root.join(scene);
+    let npy = base.join(format!("{frame}.npy"));
+    let exr = base.join(format!("{frame}.exr"));
+    let (path, dims, data) = if npy.is_file() {
+        let a = read_npy(&npy, limits).map_err(|e| (npy.clone(), "bad_depth", e.to_string()))?;
+        let dims = match a.shape[..] {
+            [h, w] | [h, w, 1] => (w, h),
+            _ => {
+                return Err((
+                    npy.clone(),
+                    "bad_depth",
+                    format!("{}: shape {:?}, expected [H, W]", npy.display(), a.shape),
+                ))
+            }
+        };
+        let data = a
+            .to_f32()
+            .map_err(|e| (npy.clone(), "bad_depth", format!("{}: {e}", npy.display())))?;
+        (npy, dims, data)
+    } else if exr.is_file() {
+        let d =
+            read_exr_depth(&exr, limits).map_err(|e| (exr.clone(), "bad_depth", e.to_string()))?;
+        (exr, (d.width, d.height), d.data)
+    } else {
+        return Err((
+            npy,
+            "missing_depth",
+            "no external depth (.npy or .exr) for this frame".into(),
+        ));
+    };
+    depth_f32(&path, dims, size, data).map(|(d, _)| d).map_err(|f| (f.path, f.reason, f.detail))
 }

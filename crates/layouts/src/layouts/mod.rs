@@ -8,6 +8,7 @@ pub(crate) mod part1_util;
 pub(crate) mod part2_util;
 pub mod blendedmvs;
 pub mod habitat;
+pub mod realestate10k;
 pub mod staticthings3d;
 pub mod wildrgbd;
 
@@ -21,6 +22,7 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(megadepth::MegaDepth),
         Box::new(blendedmvs::BlendedMvs),
         Box::new(habitat::Habitat),
+        Box::new(realestate10k::RealEstate10K),
         Box::new(staticthings3d::StaticThings3D),
         Box::new(wildrgbd::WildRgbd),
     ]

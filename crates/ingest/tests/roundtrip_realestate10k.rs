@@ -1,0 +1,112 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! RealEstate10K: synthetic walk-throughs written as camera files + extracted frames
+//! (geloc-layouts) and read back by the adapter: K and poses equal the ground truth, no depth
+//! is delivered unless a user-supplied depth folder is given, and then it is flagged external
+//! and never metric.
+
+mod part2_common;
+
+use std::path::Path;
+
+use geloc_ingest::adapter::{Adapter, DepthSource, Registry};
+use geloc_ingest::adapters::realestate10k::RealEstate10K;
+use geloc_layouts::LayoutSpec;
+use part2_common::*;
+
+fn write(root: &Path, scenes: usize, frames: usize) {
+    let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 8 };
+    geloc_layouts::get("realestate10k").unwrap().write(&spec, root).unwrap();
+}
+
+/// A little-endian f32 `.npy` (format 1.0) of shape (h, w).
+fn npy_f32(h: usize, w: usize, v: &[f32]) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((dict.len() as u16).to_le_bytes());
+    b.extend(dict.bytes());
+    v.iter().for_each(|x| b.extend(x.to_le_bytes()));
+    b
+}
+
+#[test]
+fn round_trip_without_depth() {
+    let dir = tmp();
+    write(dir.path(), 2, 6);
+    let ad = Registry::builtin().get("realestate10k").unwrap();
+    assert!(!ad.metric() && !ad.has_depth());
+    let scenes = ingest(ad, dir.path());
+    assert_eq!(scenes.len(), 2);
+    let mut m = Maxima::default();
+    for (name, views, skips) in &scenes {
+        assert!(skips.is_empty(), "{skips:?}");
+        assert!(views.iter().all(|v| v.depth.is_none()
+            && v.depth_source == DepthSource::None
+            && !v.has_depth
+            && !v.metric));
+        let mut gt = ground_truth(dir.path(), name);
+        gt.iter_mut().for_each(|g| g.depth = None);
+        compare(views, &gt, &mut m);
+    }
+    eprintln!(
+        "realestate10k: {} views, max |K| err {:.2e} px, max pose err {:.2e}, no depth",
+        m.views, m.k, m.pose
+    );
+    assert!(m.k < 1e-6 && m.pose < 1e-9, "{m:?}");
+}
+
+#[test]
+fn external_depth_folder() {
+    let dir = tmp();
+    let root = dir.path().join("re10k");
+    write(&root, 1, 6);
+    let depth_root = dir.path().join("predicted");
+    let scene = "train/5e10000000000000";
+    let gt = ground_truth(&root, scene);
+    for (i, g) in gt.iter().enumerate() {
+        let d = depth_root.join(scene);
+        std::fs::create_dir_all(&d).unwrap();
+        let data = g.depth.as_ref().unwrap();
+        let (w, h) = (g.width as usize, g.height as usize);
+        match i {
+            // Frame 1 as a float EXR, frame 5 missing, frame 4 of the wrong size.
+            1 => std::fs::write(
+                d.join(format!("{}.exr", g.frame_id)),
+                geloc_ingest::formats::exr::encode_exr_depth(w, h, data, false).unwrap(),
+            )
+            .unwrap(),
+            4 => std::fs::write(d.join(format!("{}.npy", g.frame_id)), npy_f32(2, 3, &[1.0; 6]))
+                .unwrap(),
+            5 => {}
+            _ => {
+                std::fs::write(d.join(format!("{}.npy", g.frame_id)), npy_f32(h, w, data)).unwrap()
+            }
+        }
+    }
+    let ad = RealEstate10K::with_external_depth(&depth_root);
+    assert!(ad.has_depth());
+    let (views, skips) = ingest_scene(&ad, &root, scene).unwrap();
+    let reasons: Vec<&str> = skips.iter().map(|s| s.reason).collect();
+    assert_eq!(reasons, vec!["depth_size_mismatch", "missing_depth"]);
+    assert_eq!(skips[1].frame_id.as_deref(), Some(gt[5].frame_id.as_str()));
+    assert!(skips[0].detail.contains(".npy"), "{}", skips[0].detail);
+    assert!(views
+        .iter()
+        .all(|v| v.depth_source == DepthSource::External && v.has_depth && !v.metric));
+    let gt4: Vec<GtFrame> = gt.iter().take(4).cloned().collect();
+    let mut m = Maxima::default();
+    compare(&views, &gt4, &mut m);
+    let (med, n) = cross_frame(&views);
+    eprintln!(
+        "realestate10k + external depth: {} views, depth max abs {:.2e}, cross-frame median rel \
+         err {:.2e} ({n} samples)",
+        m.views, m.depth_abs, med
+    );
+    assert_eq!(m.depth_abs, 0.0, "f32 npy / EXR depth is exact");
+    assert!(n > 100 && med < 1e-3, "{med}");
+    let (bad, _) = cross_frame(&with_inverted_poses(&views));
+    assert!(bad > 1e-2, "inverted poses must be caught ({bad})");
+}
