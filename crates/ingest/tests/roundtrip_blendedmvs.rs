@@ -83,7 +83,7 @@ fn bad_input_is_skipped_or_fails_naming_the_file() {
     std::fs::write(s.join("blended_images/00000001.jpg"), &j[..j.len() / 2]).unwrap();
     std::fs::write(s.join("rendered_depth_maps/00000002.pfm"), {
         let mut b = b"Pf\n4 3\n-1.000000\n".to_vec();
-        b.extend(std::iter::repeat(0u8).take(48));
+        b.extend([0u8; 48]);
         b
     })
     .unwrap();

@@ -114,8 +114,3 @@ pub(crate) fn depth_f32(
         .map_err(|e| Fault::new(path, "bad_depth", format!("{}: {e}", path.display())))?;
     Ok((d, s.non_finite + s.negative))
 }
-
-/// `Core` adapter error for `path`.
-pub(crate) fn core_err(path: &Path, source: geloc_core::CoreError) -> AdapterError {
-    AdapterError::Core { path: path.to_path_buf(), source }
-}
