@@ -110,3 +110,79 @@ fn external_depth_folder() {
     let (bad, _) = cross_frame(&with_inverted_poses(&views));
     assert!(bad > 1e-2, "inverted poses must be caught ({bad})");
 }
+
+fn fixture(name: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+}
+
+fn png(w: u32, h: u32) -> Vec<u8> {
+    let mut b = Vec::new();
+    let mut enc = png::Encoder::new(&mut b, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.write_header().unwrap().write_image_data(&vec![90u8; (w * h * 3) as usize]).unwrap();
+    b
+}
+
+/// ReLoc3R's layout, with the npz written by numpy (tests/fixtures/make_re10k_pairs.py).
+#[test]
+fn reloc3r_metadata_pairs_layout() {
+    use geloc_ingest::adapters::realestate10k::read_metadata_pairs;
+    let dir = tmp();
+    let root = dir.path();
+    std::fs::copy(fixture("re10k_test_metadata_pairs.npz"), root.join("test_metadata_pairs.npz"))
+        .unwrap();
+    let pairs =
+        read_metadata_pairs(&root.join("test_metadata_pairs.npz"), &Default::default()).unwrap();
+    assert_eq!(pairs.len(), 3);
+    assert_eq!(pairs[0].images[1].0, "aaaa000000000000/00001.png");
+    let clips = ["aaaa000000000000", "bbbb000000000000"];
+    for (c, n) in [(0usize, 3usize), (1, 2)] {
+        for f in 0..n {
+            let d = root.join("images").join(clips[c]);
+            std::fs::create_dir_all(&d).unwrap();
+            if (c, f) != (1, 1) {
+                std::fs::write(d.join(format!("{f:05}.png")), png(64, 36)).unwrap();
+            }
+        }
+    }
+    let ad = Registry::builtin().get("realestate10k").unwrap();
+    let names: Vec<String> =
+        ad.list_scenes(root, &Default::default()).unwrap().into_iter().map(|s| s.name).collect();
+    assert_eq!(names, vec!["test_pairs/aaaa000000000000", "test_pairs/bbbb000000000000"]);
+    let (views, skips) = ingest_scene(ad, root, &names[0]).unwrap();
+    assert!(skips.is_empty());
+    let ids: Vec<&str> = views.iter().map(|v| v.frame_id.as_str()).collect();
+    assert_eq!(ids, vec!["00000", "00001", "00002"], "the shared image is delivered once");
+    let mut worst = (0.0f64, 0.0f64);
+    for (f, v) in views.iter().enumerate() {
+        // The fixture's closed form: K = diag(100 + f) with (31.5, 17.5); w2c = [Rz(0.1 f) | (f, 0, 2)].
+        let k = v.intrinsics;
+        for (a, b) in
+            [(k.fx, 100.0 + f as f64), (k.fy, 100.0 + f as f64), (k.cx, 31.5), (k.cy, 17.5)]
+        {
+            worst.0 = worst.0.max((a - b).abs());
+        }
+        let a = 0.1 * f as f64;
+        let r =
+            nalgebra::Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
+        let t = nalgebra::Vector3::new(f as f64, 0.0, 2.0);
+        let want_r = r.transpose();
+        let want_t = -(want_r * t);
+        worst.1 = worst.1.max((v.world_from_cam.rotation() - want_r).abs().max());
+        worst.1 = worst.1.max((v.world_from_cam.translation() - want_t).abs().max());
+        assert!(v.depth.is_none() && !v.has_depth && !v.metric);
+    }
+    eprintln!(
+        "realestate10k pairs npz: max |K| err {:.2e} px, max pose err {:.2e}",
+        worst.0, worst.1
+    );
+    assert!(worst.0 < 1e-9 && worst.1 < 1e-9, "{worst:?}");
+    let (views, skips) = ingest_scene(ad, root, &names[1]).unwrap();
+    assert_eq!(views.len(), 1);
+    assert_eq!(skips[0].reason, "missing_image");
+    // An object (pickled) img_pairs array is refused, naming the file and the fix.
+    std::fs::copy(fixture("re10k_object_metadata_pairs.npz"), root.join("test_metadata_pairs.npz"))
+        .unwrap();
+    let e = ad.list_scenes(root, &Default::default()).unwrap_err().to_string();
+    assert!(e.contains("test_metadata_pairs.npz") && e.contains("astype(str)"), "{e}");
+}

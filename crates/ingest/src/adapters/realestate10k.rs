@@ -12,12 +12,27 @@
 //! zero-padded timestamps) is read. Views carry no depth (`has_depth = false`) and are not
 //! metric.
 //!
+//! ReLoc3R's layout is read too (`reloc3r/datasets/realestate10k.py`):
+//!
+//! ```text
+//! <root>/{split}_metadata_pairs.npz   img_pairs (N x 2 paths under images/), camera_params
+//!                                     (N x 2 pixel K, used as stored), w2c (N x 2 4x4)
+//! <root>/images/<path>                 the frames
+//! ```
+//!
+//! Its scenes are `{split}_pairs/<parent folder of the image path>`, frames the image file
+//! stems; an image listed in several pairs is delivered once (its first occurrence). The
+//! pairs themselves are ReLoc3R's pair source ([`read_metadata_pairs`]). `img_pairs` must be
+//! a string array: an object (pickled) array is refused with a message saying so.
+//!
 //! Optionally a user-supplied depth folder (e.g. predicted depth) is attached
 //! ([`RealEstate10K::with_external_depth`]):
 //!
 //! ```text
 //! <depth_root>/<split>/<clip_id>/<timestamp_us>.{npy,exr}   f32 (or f64 / f16) z-depth, H x W
 //! ```
+//!
+//! (in general `<depth_root>/<scene id>/<frame id>.{npy,exr}`, also for the pairs layout).
 //!
 //! Such views carry that depth flagged [`DepthSource::External`], `has_depth = true`, and are
 //! never metric; a frame whose depth file is missing or unreadable is a [`Skip`] with reason
@@ -31,14 +46,20 @@ use std::path::{Path, PathBuf};
 use geloc_core::convert::extrinsics::{world_from_cam_row_major_3x4, PoseDirection};
 use geloc_core::convert::re10k::intrinsics;
 
-use super::part2_util::{depth_f32, GROUND_TRUTH_DIR};
+use geloc_core::convert::extrinsics::world_from_cam_row_major_4x4;
+use geloc_core::Intrinsics;
+use nalgebra::Matrix3;
+
+use super::part2_util::{depth_f32, load_rgb, Fault, GROUND_TRUTH_DIR};
 use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
 };
 use crate::error::Format;
+use crate::error::{ErrorKind, FormatError};
 use crate::formats::exr::read_exr_depth;
 use crate::formats::image_size::image_dimensions;
 use crate::formats::npy::read_npy;
+use crate::formats::npz::Npz;
 use crate::formats::re10k::read_re10k;
 use crate::limits::{read_file, Limits};
 
@@ -107,7 +128,7 @@ impl Adapter for RealEstate10K {
         self.external_depth.is_some()
     }
 
-    fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
+    fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
         let incompatible = |reason: String| AdapterError::Incompatible {
             dataset: NAME,
             root: root.to_path_buf(),
@@ -117,6 +138,25 @@ impl Adapter for RealEstate10K {
             return Err(incompatible("not a directory".into()));
         }
         let mut scenes = Vec::new();
+        for f in sorted_entries(root)? {
+            let Some(split) =
+                f.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(PAIRS_SUFFIX))
+            else {
+                continue;
+            };
+            let pairs = read_metadata_pairs(&f, limits)?;
+            let mut parents: Vec<&str> =
+                pairs.iter().flat_map(|p| &p.images).map(|(path, _, _)| parent_of(path)).collect();
+            parents.sort_unstable();
+            parents.dedup();
+            for parent in parents {
+                scenes.push(SceneRef {
+                    dataset: NAME,
+                    name: format!("{split}_pairs/{parent}"),
+                    root: root.to_path_buf(),
+                });
+            }
+        }
         for split in sorted_entries(root)? {
             let Some(split_name) = split.file_name().and_then(|s| s.to_str()) else { continue };
             if !split.is_dir() || split_name == "frames" || split_name == GROUND_TRUTH_DIR {
@@ -135,7 +175,9 @@ impl Adapter for RealEstate10K {
             }
         }
         if scenes.is_empty() {
-            return Err(incompatible("no <split>/<clip_id>.txt camera files".into()));
+            return Err(incompatible(
+                "no <split>/<clip_id>.txt camera files nor {split}_metadata_pairs.npz".into(),
+            ));
         }
         scenes.sort();
         Ok(scenes)
@@ -147,6 +189,12 @@ impl Adapter for RealEstate10K {
         limits: &Limits,
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
+        if let Some((split, parent)) = scene.name.split_once("_pairs/") {
+            let npz = scene.root.join(format!("{split}{PAIRS_SUFFIX}"));
+            if npz.is_file() {
+                return self.read_pairs_scene(scene, &npz, parent, limits, sink);
+            }
+        }
         let cam_path = scene.root.join(format!("{}.txt", scene.name));
         if !cam_path.is_file() {
             return Err(AdapterError::Missing {
@@ -182,7 +230,150 @@ impl Adapter for RealEstate10K {
     }
 }
 
+const PAIRS_SUFFIX: &str = "_metadata_pairs.npz";
+
+fn parent_of(path: &str) -> &str {
+    path.rsplit_once('/').map_or("", |(p, _)| p)
+}
+
+/// One pair of ReLoc3R's `{split}_metadata_pairs.npz`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MetadataPair {
+    /// The two views: image path (relative to `images/`), pixel K (row-major 3x3) and
+    /// world-to-camera 4x4 (row-major), as stored.
+    pub images: [(String, [f64; 9], [f64; 16]); 2],
+}
+
+/// Reads ReLoc3R's `{split}_metadata_pairs.npz` (keys `img_pairs`, `camera_params`, `w2c`).
+pub fn read_metadata_pairs(path: &Path, limits: &Limits) -> Result<Vec<MetadataPair>, FormatError> {
+    let err = |k| FormatError::new(path, Format::Npz, k);
+    let mut z = Npz::open(path, limits)?;
+    let hint = "an object array needs Python's pickle; re-save it with img_pairs.astype(str)";
+    let imgs = z.array("img_pairs").map_err(|e| match e.kind {
+        ErrorKind::Unsupported(m) => FormatError::new(
+            &e.path,
+            e.format,
+            ErrorKind::Unsupported(format!("img_pairs: {m} ({hint})")),
+        ),
+        _ => e,
+    })?;
+    let names = imgs
+        .to_strings()
+        .map_err(|e| err(ErrorKind::Unsupported(format!("img_pairs: {e} ({hint})"))))?;
+    let n = imgs.shape.first().copied().unwrap_or(0);
+    if imgs.shape != [n, 2] {
+        return Err(err(ErrorKind::Invalid(format!(
+            "img_pairs shape {:?}, expected [N, 2]",
+            imgs.shape
+        ))));
+    }
+    let k = z.array("camera_params")?;
+    let w = z.array("w2c")?;
+    if k.shape != [n, 2, 3, 3] || w.shape != [n, 2, 4, 4] {
+        return Err(err(ErrorKind::Invalid(format!(
+            "camera_params {:?} / w2c {:?}, expected [{n}, 2, 3, 3] / [{n}, 2, 4, 4]",
+            k.shape, w.shape
+        ))));
+    }
+    let kv = k.to_f64().map_err(err)?;
+    let wv = w.to_f64().map_err(err)?;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let side = |s: usize| {
+            let j = 2 * i + s;
+            let mut kk = [0.0; 9];
+            kk.copy_from_slice(&kv[9 * j..9 * j + 9]);
+            let mut ww = [0.0; 16];
+            ww.copy_from_slice(&wv[16 * j..16 * j + 16]);
+            (names[j].clone(), kk, ww)
+        };
+        out.push(MetadataPair { images: [side(0), side(1)] });
+    }
+    Ok(out)
+}
+
 impl RealEstate10K {
+    fn read_pairs_scene(
+        &self,
+        scene: &SceneRef,
+        npz: &Path,
+        parent: &str,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError> {
+        let pairs = read_metadata_pairs(npz, limits)?;
+        let mut seen = std::collections::BTreeMap::new();
+        for (path, k, w) in pairs.into_iter().flat_map(|p| p.images) {
+            if parent_of(&path) == parent {
+                seen.entry(path).or_insert((k, w));
+            }
+        }
+        let mut frames: Vec<(String, String, [f64; 9], [f64; 16])> = seen
+            .into_iter()
+            .map(|(path, (k, w))| {
+                let stem = path.rsplit('/').next().unwrap_or(&path);
+                let id = stem.rsplit_once('.').map_or(stem, |(s, _)| s).to_owned();
+                (id, path, k, w)
+            })
+            .collect();
+        frames.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
+        for (id, rel, k, w) in frames {
+            let img = scene.root.join("images").join(&rel);
+            let item = match self.pairs_view(scene, &id, &img, &k, &w, npz, limits) {
+                Ok(v) => SceneItem::View(Box::new(v)),
+                Err(f) => f.item(&scene.name, &id),
+            };
+            if sink(item).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn pairs_view(
+        &self,
+        scene: &SceneRef,
+        id: &str,
+        img: &Path,
+        k: &[f64; 9],
+        w: &[f64; 16],
+        npz: &Path,
+        limits: &Limits,
+    ) -> Result<RawView, Fault> {
+        let bad = |reason, e: geloc_core::CoreError| {
+            Fault::new(npz, reason, format!("{}: {}: {e}", npz.display(), id))
+        };
+        let k = Intrinsics::from_matrix(&Matrix3::from_row_slice(k))
+            .map_err(|e| bad("invalid_intrinsics", e))?;
+        let pose = world_from_cam_row_major_4x4(PoseDirection::WorldToCam, w)
+            .map_err(|e| bad("invalid_pose", e))?;
+        let (rgb, width, height) = load_rgb(img, limits)?;
+        let depth = match &self.external_depth {
+            None => None,
+            Some(root) => Some(
+                external_depth(root, &scene.name, id, (width, height), limits)
+                    .map_err(|(p, r, d)| Fault::new(&p, r, d))?,
+            ),
+        };
+        let has_depth = depth.is_some();
+        Ok(RawView {
+            dataset: NAME,
+            scene: scene.name.clone(),
+            frame_id: id.to_owned(),
+            rgb,
+            width,
+            height,
+            depth_source: if has_depth { DepthSource::External } else { DepthSource::None },
+            depth,
+            intrinsics: k,
+            world_from_cam: pose,
+            metric: false,
+            has_depth,
+            source: img.to_path_buf(),
+        })
+    }
+
     fn view(
         &self,
         scene: &SceneRef,
