@@ -148,3 +148,75 @@ fn bad_input_is_skipped_or_fails_naming_the_file() {
     let e = ingest_scene(ad, root, &scene).unwrap_err();
     assert!(e.to_string().contains("cams"), "{e}");
 }
+
+/// A little-endian f8 `.npy` (format 1.0).
+fn npy_f8(shape: &str, v: &[f64]) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((dict.len() as u16).to_le_bytes());
+    b.extend(dict.bytes());
+    v.iter().for_each(|x| b.extend(x.to_le_bytes()));
+    b
+}
+
+/// DUSt3R's processed layout (`<PID>/{id}.jpg`, `.exr` f32 depth, `.npz` intrinsics /
+/// R_cam2world / t_cam2world), built here from the raw layout's ground truth.
+#[test]
+fn dust3r_processed_layout() {
+    use std::io::Write;
+    let dir = tmp();
+    let raw = dir.path().join("raw");
+    write(&raw, 1, 3);
+    let ad = Registry::builtin().get("blendedmvs").unwrap();
+    let scene = ad.list_scenes(&raw, &Limits::default()).unwrap()[0].name.clone();
+    let gt = ground_truth(&raw, &scene);
+    let out = dir.path().join("processed").join(&scene);
+    std::fs::create_dir_all(&out).unwrap();
+    for g in &gt {
+        let id = &g.frame_id;
+        std::fs::copy(
+            raw.join(&scene).join(format!("blended_images/{id}.jpg")),
+            out.join(format!("{id}.jpg")),
+        )
+        .unwrap();
+        let exr = geloc_ingest::formats::exr::encode_exr_depth(
+            g.width as usize,
+            g.height as usize,
+            g.depth.as_ref().unwrap(),
+            false,
+        )
+        .unwrap();
+        std::fs::write(out.join(format!("{id}.exr")), exr).unwrap();
+        let k = [g.k[0], 0.0, g.k[2], 0.0, g.k[1], g.k[3], 0.0, 0.0, 1.0];
+        let m = g.world_from_cam;
+        let r: Vec<f64> = (0..9).map(|i| m[(i / 3, i % 3)]).collect();
+        let t = [m[(0, 3)], m[(1, 3)], m[(2, 3)]];
+        let f = std::fs::File::create(out.join(format!("{id}.npz"))).unwrap();
+        let mut zw = zip::ZipWriter::new(f);
+        let opt = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
+        for (name, shape, v) in [
+            ("intrinsics", "(3, 3)", &k[..]),
+            ("R_cam2world", "(3, 3)", &r[..]),
+            ("t_cam2world", "(3,)", &t[..]),
+        ] {
+            zw.start_file(format!("{name}.npy"), opt).unwrap();
+            zw.write_all(&npy_f8(shape, v)).unwrap();
+        }
+        zw.finish().unwrap();
+    }
+    let root = dir.path().join("processed");
+    let (views, skips) = ingest_scene(ad, &root, &scene).unwrap();
+    assert!(skips.is_empty(), "{skips:?}");
+    let mut m = Maxima::default();
+    compare(&views, &gt, &mut m);
+    eprintln!(
+        "blendedmvs (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e}",
+        m.views, m.k, m.pose, m.depth_abs
+    );
+    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
+}

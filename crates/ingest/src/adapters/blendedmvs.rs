@@ -15,6 +15,11 @@
 //! extrinsic (`geloc_core::convert::mvsnet`). PFM rows are bottom-up and the byte order
 //! follows the scale's sign (`formats::pfm`). Model units: not metric.
 //!
+//! DUSt3R's preprocessed layout (`preprocess_blendedMVS.py` output) is read too: a scene
+//! directory without `cams/` holding `{id:08}.jpg`, `{id:08}.exr` (f32 depth) and
+//! `{id:08}.npz` with `intrinsics` (3x3, pixel-centre, already rescaled to the stored image)
+//! and the camera-to-world `R_cam2world` (3x3) / `t_cam2world` (3).
+//!
 //! Split (DUSt3R's `blendedmvs.py`): `seq_low` = the last 16 hex digits of the PID;
 //! validation iff `seq_low % 10 == 0` ([`is_validation`]).
 
@@ -26,6 +31,8 @@ use super::part2_util::{depth_f32, entries, load_rgb, subdirs, Fault};
 use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::cam_txt::read_cam_txt;
+use crate::formats::exr::read_exr_depth;
+use crate::formats::npz::Npz;
 use crate::formats::pfm::read_pfm;
 use crate::limits::{read_text, Limits};
 
@@ -107,7 +114,15 @@ pub fn read_pair_txt(path: &Path, limits: &Limits) -> Result<Vec<PairEntry>, For
 }
 
 fn is_scene(dir: &Path) -> bool {
-    dir.join("cams").is_dir() && dir.join("blended_images").is_dir()
+    (dir.join("cams").is_dir() && dir.join("blended_images").is_dir()) || is_processed(dir)
+}
+
+/// A DUSt3R-processed scene: `{id}.npz` files directly in the directory.
+fn is_processed(dir: &Path) -> bool {
+    !dir.join("cams").exists()
+        && std::fs::read_dir(dir).is_ok_and(|mut it| {
+            it.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "npz")))
+        })
 }
 
 impl Adapter for BlendedMvs {
@@ -164,6 +179,9 @@ impl Adapter for BlendedMvs {
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
         let dir = scene.root.join(&scene.name);
+        if is_processed(&dir) {
+            return read_processed(scene, &dir, limits, sink);
+        }
         let cams = dir.join("cams");
         if !cams.is_dir() {
             return Err(AdapterError::Missing { path: cams, what: "BlendedMVS cams folder" });
@@ -190,6 +208,97 @@ impl Adapter for BlendedMvs {
         }
         Ok(())
     }
+}
+
+fn read_processed(
+    scene: &SceneRef,
+    dir: &Path,
+    limits: &Limits,
+    sink: &mut Sink<'_>,
+) -> Result<(), AdapterError> {
+    let mut ids: Vec<String> = entries(dir)?
+        .iter()
+        .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(".npz").map(str::to_owned))
+        .collect();
+    ids.sort();
+    for id in ids {
+        let item = match processed_view(scene, dir, &id, limits) {
+            Ok(v) => SceneItem::View(Box::new(v)),
+            Err(f) => f.item(&scene.name, &id),
+        };
+        if sink(item).is_break() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+fn npz_f64(
+    z: &mut Npz<std::io::BufReader<std::fs::File>>,
+    key: &str,
+    n: usize,
+    path: &Path,
+) -> Result<Vec<f64>, Fault> {
+    let a = z.array(key).map_err(|e| Fault::new(path, "bad_camera", e))?;
+    let v = a
+        .to_f64()
+        .map_err(|e| Fault::new(path, "bad_camera", format!("{}: {key}: {e}", path.display())))?;
+    if v.len() != n {
+        return Err(Fault::new(
+            path,
+            "bad_camera",
+            format!("{}: {key} has {} values, expected {n}", path.display(), v.len()),
+        ));
+    }
+    Ok(v)
+}
+
+fn processed_view(
+    scene: &SceneRef,
+    dir: &Path,
+    id: &str,
+    limits: &Limits,
+) -> Result<RawView, Fault> {
+    let npz_path = dir.join(format!("{id}.npz"));
+    let mut z = Npz::open(&npz_path, limits).map_err(|e| Fault::new(&npz_path, "bad_camera", e))?;
+    let k = npz_f64(&mut z, "intrinsics", 9, &npz_path)?;
+    let r = npz_f64(&mut z, "R_cam2world", 9, &npz_path)?;
+    let t = npz_f64(&mut z, "t_cam2world", 3, &npz_path)?;
+    let bad = |e: geloc_core::CoreError| {
+        Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
+    };
+    let k =
+        geloc_core::Intrinsics::from_matrix(&nalgebra::Matrix3::from_row_slice(&k)).map_err(bad)?;
+    let pose = geloc_core::convert::extrinsics::world_from_cam(
+        geloc_core::convert::extrinsics::PoseDirection::CamToWorld,
+        &nalgebra::Matrix3::from_row_slice(&r),
+        &nalgebra::Vector3::new(t[0], t[1], t[2]),
+    )
+    .map_err(bad)?;
+    let img_path = dir.join(format!("{id}.jpg"));
+    let (rgb, w, h) = load_rgb(&img_path, limits)?;
+    let depth_path = dir.join(format!("{id}.exr"));
+    if !depth_path.is_file() {
+        return Err(Fault::new(&depth_path, "missing_depth", "depth EXR not found"));
+    }
+    let exr =
+        read_exr_depth(&depth_path, limits).map_err(|e| Fault::new(&depth_path, "bad_depth", e))?;
+    let (depth, _) = depth_f32(&depth_path, (exr.width, exr.height), (w, h), exr.data)?;
+    Ok(RawView {
+        dataset: NAME,
+        scene: scene.name.clone(),
+        frame_id: id.to_owned(),
+        rgb,
+        width: w,
+        height: h,
+        depth: Some(depth),
+        depth_source: DepthSource::Dataset,
+        intrinsics: k,
+        world_from_cam: pose,
+        metric: false,
+        has_depth: true,
+        source: img_path,
+    })
 }
 
 fn view(scene: &SceneRef, dir: &Path, id: &str, limits: &Limits) -> Result<RawView, Fault> {
