@@ -211,6 +211,7 @@ impl Registry {
                 Arc::new(crate::adapters::arkitscenes::ArkitScenes),
                 Arc::new(crate::adapters::co3d::Co3d),
                 Arc::new(crate::adapters::megadepth::MegaDepth),
+                Arc::new(crate::adapters::scannetpp::ScannetPp),
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),
                 Arc::new(crate::adapters::habitat::Habitat),
                 Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),

@@ -4,6 +4,7 @@ pub mod arkitscenes;
 pub mod co3d;
 pub mod megadepth;
 pub(crate) mod part1_util;
+pub mod scannetpp;
 pub mod blendedmvs;
 pub mod habitat;
 pub mod staticthings3d;

@@ -5,6 +5,7 @@ pub mod arkitscenes;
 pub mod co3d;
 pub mod megadepth;
 pub(crate) mod part1_util;
+pub mod scannetpp;
 pub(crate) mod part2_util;
 pub mod blendedmvs;
 pub mod habitat;
@@ -20,6 +21,7 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(arkitscenes::ArkitScenes),
         Box::new(co3d::Co3d),
         Box::new(megadepth::MegaDepth),
+        Box::new(scannetpp::ScannetPp),
         Box::new(blendedmvs::BlendedMvs),
         Box::new(habitat::Habitat),
         Box::new(realestate10k::RealEstate10K),
