@@ -1,0 +1,50 @@
+"""geloc: training shards, epoch plans and GCR geometry for PyTorch trainers.
+
+* `Shards`, `PairDataset`, `collate` (geloc.dataset): DUSt3R / ReLoc3R view dicts.
+* `Plan`, `BatchSampler` (geloc.sampler): epoch plans, rank slices, O(1) exact resume.
+* `correspondences_3d2d`, `weighted_ransac_pnp`, `PnpResult`: geometry, GIL released.
+* Exceptions: `GelocError` > `ShardError` > `CorruptRecordError`; `KeyNotFoundError`,
+  `PlanError`, `SolverError` (also `ValueError`).
+
+Importing starts no threads: the rayon pool of batched solves starts on first use.
+"""
+
+from ._errors import (
+    CorruptRecordError,
+    GelocError,
+    KeyNotFoundError,
+    PlanError,
+    ShardError,
+    SolverError,
+)
+from ._geloc import (
+    Plan,
+    PnpResult,
+    Reader,
+    correspondences_3d2d,
+    problem_seed,
+    weighted_ransac_pnp,
+    write_synthetic_set,
+)
+from .dataset import PairDataset, Shards, collate
+from .sampler import BatchSampler
+
+__all__ = [
+    "BatchSampler",
+    "CorruptRecordError",
+    "GelocError",
+    "KeyNotFoundError",
+    "PairDataset",
+    "Plan",
+    "PlanError",
+    "PnpResult",
+    "Reader",
+    "ShardError",
+    "Shards",
+    "SolverError",
+    "collate",
+    "correspondences_3d2d",
+    "problem_seed",
+    "weighted_ransac_pnp",
+    "write_synthetic_set",
+]

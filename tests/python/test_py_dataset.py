@@ -1,0 +1,203 @@
+"""geloc.Shards / PairDataset / collate over real shards written by the Rust builder:
+equality with the Rust batch reader, multi-process epochs (fork and spawn) for world sizes
+1, 2 and 4, corruption naming shard and record."""
+
+import multiprocessing as mp
+import os
+import pathlib
+import pickle
+import shutil
+import tempfile
+
+import numpy as np
+import pytest
+
+geloc = pytest.importorskip("geloc")
+from test_py_common import GLOBAL_BATCH, plan, synthetic_set  # noqa: E402
+
+
+def dataset():
+    manifest, _, _ = synthetic_set()
+    return geloc.PairDataset(geloc.Shards(manifest), plan())
+
+
+def test_views_are_dust3r_dicts():
+    ds = dataset()
+    assert len(ds) == 20
+    v1, v2 = ds[(0, 256)]
+    for v in (v1, v2):
+        assert v["img"].shape == (3, 256, 512) and v["img"].dtype == np.float32
+        assert -1.0 <= v["img"].min() and v["img"].max() <= 1.0
+        assert v["true_shape"].tolist() == [256, 512]
+        assert v["camera_intrinsics"].shape == (3, 3) and v["camera_intrinsics"][2, 2] == 1
+        assert v["camera_pose"].shape == (4, 4)
+        np.testing.assert_allclose(v["camera_pose"][3], [0, 0, 0, 1])
+        assert v["pts3d"].shape == (32, 64, 3) and v["valid_mask"].shape == (32, 64)
+        assert v["valid_mask"].dtype == bool and v["valid_mask"].any()
+        z = v["pts3d"][..., 2][v["valid_mask"]]
+        assert (z > 0).all()  # camera frame: in front of the camera
+        assert v["dataset"] in ("co3d", "scannetpp") and v["is_metric_scale"]
+        assert v["instance"].startswith(v["label"] + "/")
+    assert v1["corr_pixels"].shape == (32 * 64, 2) and v1["corr_valid"].dtype == bool
+    assert 0.0 < v1["overlap"] <= 1.0
+    # Points and poses agree: camera-1 points mapped into camera 2 land at corr_pixels.
+    c21 = np.linalg.inv(v2["camera_pose"].astype(np.float64)) @ v1["camera_pose"]
+    np.testing.assert_allclose(c21, v1["cam2_from_cam1"], atol=1e-5)
+    p = v1["pts3d"].reshape(-1, 3).astype(np.float64)
+    ok = v1["corr_valid"]
+    x2 = p[ok] @ c21[:3, :3].T + c21[:3, 3]
+    uv = (x2[:, :2] / x2[:, 2:]) @ np.diag(np.diag(v2["camera_intrinsics"])[:2]) + v2[
+        "camera_intrinsics"
+    ][:2, 2]
+    np.testing.assert_allclose(uv, v1["corr_pixels"][ok], atol=1e-2)
+    # Plain integer index: the plan's first bucket.
+    assert ds[3][0]["true_shape"].tolist() == [plan().buckets[0], 512]
+
+
+def test_items_equal_rust_batch_reader():
+    ds = dataset()
+    reader = geloc.Reader(ds.shards.manifest)
+    sampler = geloc.BatchSampler(ds.plan)
+    for batch in list(sampler)[:2]:
+        short = batch[0][1]
+        items = [ds[i] for i in batch]
+        ids = [(reader.find(a["instance"]), reader.find(b["instance"])) for a, b in items]
+        rb = reader.read_pairs(ids, short)
+        for j, (v1, v2) in enumerate(items):
+            for n, v in ((1, v1), (2, v2)):
+                rgb = rb[f"rgb{n}"][j].reshape(short, 512, 3)
+                img = np.round((v["img"].transpose(1, 2, 0) + 1) * 127.5)
+                np.testing.assert_array_equal(img.astype(np.uint8), rgb)
+                pts = rb[f"points{n}"][j].reshape(short // 8, 64, 3)
+                np.testing.assert_array_equal(pts, v["pts3d"])
+                np.testing.assert_array_equal(
+                    rb[f"valid{n}"][j].reshape(short // 8, 64).astype(bool), v["valid_mask"]
+                )
+            np.testing.assert_array_equal(rb["corr_depth_ok"][j].astype(bool), v1["corr_valid"])
+            ok = v1["corr_valid"]
+            np.testing.assert_array_equal(rb["corr_pixels"][j][ok], v1["corr_pixels"][ok])
+
+
+def test_collate_contiguous_arrays():
+    ds = dataset()
+    batch = next(iter(geloc.BatchSampler(ds.plan)))
+    b1, b2 = geloc.collate([ds[i] for i in batch])
+    short = batch[0][1]
+    assert b1["img"].shape == (GLOBAL_BATCH, 3, short, 512) and b1["img"].flags.c_contiguous
+    assert b2["pts3d"].shape == (GLOBAL_BATCH, short // 8, 64, 3)
+    assert b1["camera_pose"].shape == (GLOBAL_BATCH, 4, 4)
+    assert b1["corr_valid"].shape == (GLOBAL_BATCH, short // 8 * 64)
+    assert isinstance(b1["instance"], list) and len(b1["instance"]) == GLOBAL_BATCH
+
+
+def _worker(args):
+    """Like a DataLoader worker: batches step % workers == worker of one rank."""
+    ds, state, worker, workers = args
+    sampler = geloc.BatchSampler(ds.plan, state["rank"], state["world"])
+    sampler.set_epoch(state["epoch"])
+    out = []
+    for step, batch in enumerate(sampler):
+        if step % workers != worker:
+            continue
+        items = [ds[i] for i in batch]
+        out.append((step, [(a["instance"], b["instance"]) for a, b in items], os.getpid()))
+    return out
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_multiprocess_epoch_every_pair_once(method):
+    ds = dataset()
+    _ = ds[0]  # the parent has opened its maps; workers must not reuse them
+    p = ds.plan
+    epoch = 1
+    expected = {}
+    for step in range(p.steps(epoch)):
+        _, idx = p.rank_batch(epoch, step, 0, 1)
+        for slot, i in enumerate(idx):
+            d, s, a, b = p.pair_keys(i)
+            expected[(step, slot)] = (f"{d}/{s}/{a}", f"{d}/{s}/{b}")
+    ctx = mp.get_context(method)
+    for world in (1, 2, 4):
+        jobs = [
+            (ds, {"rank": r, "world": world, "epoch": epoch}, w, 2)
+            for r in range(world)
+            for w in range(2)
+        ]
+        with ctx.Pool(len(jobs)) as pool:
+            results = pool.map(_worker, jobs)
+        delivered = {}
+        per_rank = {r: 0 for r in range(world)}
+        pids = set()
+        for (_, state, _, _), res in zip(jobs, results):
+            for step, pairs, pid in res:
+                pids.add(pid)
+                per_rank[state["rank"]] += 1
+                per = GLOBAL_BATCH // world
+                for k, pair in enumerate(pairs):
+                    key = (step, state["rank"] * per + k)
+                    assert key not in delivered, f"{key} delivered twice"
+                    delivered[key] = pair
+        assert delivered == expected  # every planned pair exactly once
+        assert set(per_rank.values()) == {p.steps(epoch)}  # equal batch counts
+        assert os.getpid() not in pids
+
+
+def test_pickle_reopens_and_pid_change_reopens():
+    ds = dataset()
+    a = ds[(1, 288)]
+    old = ds.shards.reader
+    q = pickle.loads(pickle.dumps(ds))
+    assert q.shards._reader is None  # nothing opened until used
+    b = q[(1, 288)]
+    np.testing.assert_array_equal(a[0]["img"], b[0]["img"])
+    ds.shards._pid = -1  # as seen by a forked child
+    assert ds.shards.reader is not old
+
+
+def test_corrupted_record_names_shard_and_record():
+    manifest, table, toml = synthetic_set()
+    src = pathlib.Path(manifest).parent
+    dst = pathlib.Path(tempfile.mkdtemp(prefix="geloc-corrupt-")) / "shards"
+    shutil.copytree(src, dst)
+    shard = sorted(x for x in dst.iterdir() if x.name != "manifest.json")[0]
+    data = bytearray(shard.read_bytes())
+    mid = len(data) // 2
+    data[mid : mid + 64] = bytes(b ^ 0xA5 for b in data[mid : mid + 64])
+    shard.write_bytes(bytes(data))
+    ds = geloc.PairDataset(geloc.Shards(str(dst / "manifest.json")), plan())
+    errors = []
+    for i in range(len(ds)):
+        try:
+            ds[(i, 160)]
+        except geloc.CorruptRecordError as e:
+            errors.append(str(e))
+    assert errors, "no read hit the corrupted record"
+    assert all(shard.name in m and "record" in m for m in errors), errors
+    assert issubclass(geloc.CorruptRecordError, geloc.GelocError)
+
+
+def test_bad_inputs_raise():
+    manifest, _, _ = synthetic_set()
+    with pytest.raises(ValueError, match="verify"):
+        geloc.Shards(manifest, verify="never")
+    with pytest.raises(geloc.ShardError):
+        _ = len(geloc.Shards(manifest + ".missing"))
+    ds = dataset()
+    with pytest.raises(IndexError):
+        ds[(len(ds), 384)]
+    with pytest.raises(geloc.GelocError):
+        ds[(0, 500)]  # not a bucket
+
+
+def test_torch_dataloader_if_available():
+    torch = pytest.importorskip("torch")
+    ds = dataset()
+    sampler = geloc.BatchSampler(ds.plan)
+    dl = torch.utils.data.DataLoader(
+        ds, batch_sampler=sampler, collate_fn=geloc.collate, num_workers=2
+    )
+    n = 0
+    for b1, _ in dl:
+        assert b1["img"].shape[0] == GLOBAL_BATCH
+        n += 1
+    assert n == ds.plan.steps(0)
