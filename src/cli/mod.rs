@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod ingest;
 mod pnp;
 mod shard;
 mod synth;
@@ -27,6 +28,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Read a dataset's raw release and write a view store (docs/VIEW_STORE.md).
+    Ingest(ingest::IngestArgs),
     /// Render a synthetic scene with exact ground truth (RGB, depth, K, world_from_cam).
     Synth(synth::SynthArgs),
     /// Inspect or verify shard files and shard sets (docs/FORMAT.md).
@@ -38,6 +41,7 @@ enum Command {
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Ingest(args) => ingest::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
         Command::Pnp(args) => pnp::run(args),
