@@ -71,7 +71,7 @@ impl Reader {
 
     /// (shard index, record index within the shard) of view `id`.
     fn locate(&self, id: u64) -> Option<(usize, u64)> {
-        self.set.shard_set().locate(id).map(|(s, r)| (s, r as u64))
+        self.set.shard_set().locate(id)
     }
 
     /// Pair (id1, id2) at bucket short side `short`: a dict of numpy arrays (see the
@@ -86,7 +86,9 @@ impl Reader {
         rel_tol: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let cfg = DepthTestConfig { rel_tol };
-        let p = py.allow_threads(|| self.set.pair(id1, id2, short, &cfg)).map_err(|e| train_err(py, e))?;
+        let p = py
+            .allow_threads(|| self.set.pair(id1, id2, short, &cfg))
+            .map_err(|e| train_err(py, e))?;
         let d = PyDict::new(py);
         for (i, v) in [(1, p.view1), (2, p.view2)] {
             let (w, h) = (v.crop.width, v.crop.height);
@@ -174,7 +176,8 @@ fn write_synthetic_set(
     let res = py.allow_threads(|| -> Result<(PathBuf, PathBuf), String> {
         let mut src = SynthSource::default();
         for i in 0..scenes {
-            let (dataset, rig) = if i % 2 == 0 { ("co3d", Rig::Orbit) } else { ("scannetpp", Rig::Indoor) };
+            let (dataset, rig) =
+                if i % 2 == 0 { ("co3d", Rig::Orbit) } else { ("scannetpp", Rig::Indoor) };
             let spec = SceneSpec::new(rig, frames, 640, 480, seed + i as u64);
             let data = Scene::generate(&spec).map_err(|e| e.to_string())?;
             src.scenes.push(SynthScene {

@@ -3,8 +3,8 @@
 
 use geloc_core::{Cam2FromCam1, DepthMap, Intrinsics};
 use geloc_corr3d2d::{
-    gt_correspondences, problem_seed, project_to_view2, solve, DepthTestConfig, GridPoints,
-    Mode, PnpInput, PnpOutcome, RansacConfig,
+    gt_correspondences, problem_seed, project_to_view2, solve, DepthTestConfig, GridPoints, Mode,
+    PnpInput, PnpOutcome, RansacConfig,
 };
 use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -80,9 +80,7 @@ fn corr_problem(
 
 fn corr_solve(p: &CorrProblem, rel_tol: f64) -> Result<geloc_corr3d2d::Projections, String> {
     match &p.depth2 {
-        Some(d) => {
-            gt_correspondences(&p.grid, &p.pose, &p.k2, d, &DepthTestConfig { rel_tol })
-        }
+        Some(d) => gt_correspondences(&p.grid, &p.pose, &p.k2, d, &DepthTestConfig { rel_tol }),
         None => project_to_view2(&p.grid, &p.pose, &p.k2, p.width, p.height),
     }
     .map_err(|e| e.to_string())
@@ -146,7 +144,8 @@ fn correspondences_3d2d<'py>(
                 d.as_ref(),
             )?);
         }
-        let res: Vec<_> = py.allow_threads(|| probs.iter().map(|p| corr_solve(p, rel_tol)).collect());
+        let res: Vec<_> =
+            py.allow_threads(|| probs.iter().map(|p| corr_solve(p, rel_tol)).collect());
         let out = PyList::empty(py);
         for (i, (p, r)) in probs.iter().zip(res).enumerate() {
             let r = r.map_err(|e| geloc_err(py, "SolverError", format!("problem {i}: {e}")))?;
@@ -155,7 +154,9 @@ fn correspondences_3d2d<'py>(
         return Ok(out.into_any().unbind());
     }
     let p = corr_problem(points, K2, cam2_from_cam1, width, height, depth2)?;
-    let r = py.allow_threads(|| corr_solve(&p, rel_tol)).map_err(|e| geloc_err(py, "SolverError", e))?;
+    let r = py
+        .allow_threads(|| corr_solve(&p, rel_tol))
+        .map_err(|e| geloc_err(py, "SolverError", e))?;
     Ok(corr_result(py, &p, r)?.into_any().unbind())
 }
 
@@ -164,10 +165,7 @@ fn as_list<'py>(name: &str, obj: &Bound<'py, PyAny>, n: usize) -> PyResult<Bound
         PyTypeError::new_err(format!("{name}: points is a list, so {name} must be a list too"))
     })?;
     if l.len() != n {
-        return Err(PyValueError::new_err(format!(
-            "{name}: {} problems, points has {n}",
-            l.len()
-        )));
+        return Err(PyValueError::new_err(format!("{name}: {} problems, points has {n}", l.len())));
     }
     Ok(l.clone())
 }
@@ -304,9 +302,7 @@ fn config(mode: &str, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<RansacC
         "robust" => RansacConfig::robust(),
         "paper" => RansacConfig::paper(),
         m => {
-            return Err(PyValueError::new_err(format!(
-                "mode: '{m}', expected 'robust' or 'paper'"
-            )))
+            return Err(PyValueError::new_err(format!("mode: '{m}', expected 'robust' or 'paper'")))
         }
     };
     debug_assert!(matches!(c.mode, Mode::Robust | Mode::Paper));
@@ -386,8 +382,14 @@ fn weighted_ransac_pnp<'py>(
             let w = ws.as_ref().map(|l| l.get_item(i)).transpose()?;
             let p = ps.as_ref().map(|l| l.get_item(i)).transpose()?;
             probs.push(
-                pnp_problem(&list.get_item(i)?, &px.get_item(i)?, &ks.get_item(i)?, w.as_ref(), p.as_ref())
-                    .map_err(|e| prefix(py, e, i))?,
+                pnp_problem(
+                    &list.get_item(i)?,
+                    &px.get_item(i)?,
+                    &ks.get_item(i)?,
+                    w.as_ref(),
+                    p.as_ref(),
+                )
+                .map_err(|e| prefix(py, e, i))?,
             );
         }
         let res: Vec<Result<PnpResult, String>> = py.allow_threads(|| {
@@ -406,7 +408,9 @@ fn weighted_ransac_pnp<'py>(
         return Ok(out.into_any().unbind());
     }
     let p = pnp_problem(points3d, pixels, K, weights, prior)?;
-    let r = py.allow_threads(|| solve_one(&p, &cfg, seed)).map_err(|e| geloc_err(py, "SolverError", e))?;
+    let r = py
+        .allow_threads(|| solve_one(&p, &cfg, seed))
+        .map_err(|e| geloc_err(py, "SolverError", e))?;
     Ok(Py::new(py, r)?.into_any())
 }
 

@@ -97,7 +97,9 @@ impl Plan {
             }
         }
         let p = py
-            .allow_threads(|| EpochPlan::new(&self.mixture, &self.catalog, epoch, self.global_batch))
+            .allow_threads(|| {
+                EpochPlan::new(&self.mixture, &self.catalog, epoch, self.global_batch)
+            })
             .map_err(|e| plan_err(py, e))?;
         let p = Arc::new(p);
         if let Ok(mut c) = self.cache.lock() {
