@@ -5,7 +5,8 @@
 //!   [`CoverPolicy`] for views whose aspect ratio does not match a bucket.
 //! * [`schema`]: the record schema on the geloc-shard container.
 //! * [`source`]: what the builder reads ([`ViewSource`], [`PairSource`]); [`store_source`]:
-//!   the geloc-ingest view stores as a [`ViewSource`];
+//!   the geloc-ingest view stores as a [`ViewSource`]; [`pair_table`]: parquet pair tables as a
+//!   [`PairSource`];
 //!   [`synthetic`]: implementations over `geloc-synth` scenes.
 //! * [`build`](mod@build): the builder ([`build()`], [`BuildOptions`]).
 //! * [`reader`]: [`TrainSet`] (views and pairs at a bucket); [`batch`]: [`PairBatch`] and
@@ -20,6 +21,7 @@ pub mod build;
 pub mod corr;
 pub mod error;
 pub mod layout;
+pub mod pair_table;
 pub mod reader;
 pub mod schema;
 pub mod source;

@@ -1,0 +1,139 @@
+//! `geloc build`: training shards (docs/TRAINING_SHARDS.md) from view stores and pair tables.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context};
+use clap::{Args, ValueEnum};
+use geloc_train::pair_table::TablePairs;
+use geloc_train::store_source::StoreViews;
+use geloc_train::{build, BuildOptions, CoverPolicy, PointsDType};
+
+const AFTER_HELP: &str = "\
+Example:
+  geloc build --store stores/co3d --store stores/re10k --pairs pairs/co3d.parquet \\
+      --pairs pairs/re10k.parquet --out shards/train --partition 0/4
+
+Builds one record per view used by the pairs: the view resized with DUSt3R's pipeline to
+cover the largest bucket it serves (one JPEG), its stride-8 camera-frame points, K,
+world_from_cam, ids and flags. Every bucket is a grid-aligned crop of that image. Views whose
+aspect ratio does not match a bucket are cover-and-cropped (default) or, with
+--policy not-served:F, not served when more than fraction F of the covered area would be
+cropped. --partition i/N builds only the scenes with xxh3(dataset/scene) % N == i. A rerun
+after an interruption keeps the completed shards and continues.
+
+Exit codes: 0 ok, 2 bad usage or bad input.";
+
+/// Points precision.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum PointsArg {
+    /// IEEE binary32.
+    F32,
+    /// IEEE binary16.
+    F16,
+}
+
+/// Arguments of `geloc build`.
+#[derive(Debug, Args)]
+#[command(after_help = AFTER_HELP)]
+pub struct BuildArgs {
+    /// View store directory (repeat for several datasets).
+    #[arg(long, required = true)]
+    store: Vec<PathBuf>,
+    /// Pair table (parquet, geloc_pairs_v1; repeatable).
+    #[arg(long, required = true)]
+    pairs: Vec<PathBuf>,
+    /// Output shard set directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Build partition i of N (by scene).
+    #[arg(long, default_value = "0/1")]
+    partition: String,
+    /// Aspect-ratio policy: cover-and-crop or not-served:F (F = largest cropped fraction).
+    #[arg(long, default_value = "cover-and-crop")]
+    policy: String,
+    /// Points precision.
+    #[arg(long, value_enum, default_value_t = PointsArg::F32)]
+    points: PointsArg,
+    /// JPEG quality of the canonical images (1..=100).
+    #[arg(long, default_value_t = 95)]
+    jpeg_quality: u8,
+    /// Target shard size in bytes.
+    #[arg(long, default_value_t = 256 << 20)]
+    shard_bytes: u64,
+}
+
+fn parse_partition(s: &str) -> anyhow::Result<(u64, u64)> {
+    let (i, n) = s.split_once('/').with_context(|| format!("--partition {s:?}: expected i/N"))?;
+    let (i, n): (u64, u64) = (
+        i.trim().parse().with_context(|| format!("--partition {s:?}: bad i"))?,
+        n.trim().parse().with_context(|| format!("--partition {s:?}: bad N"))?,
+    );
+    if n == 0 || i >= n {
+        bail!("--partition {s:?}: need 0 <= i < N");
+    }
+    Ok((i, n))
+}
+
+fn parse_policy(s: &str) -> anyhow::Result<CoverPolicy> {
+    if s == "cover-and-crop" {
+        return Ok(CoverPolicy::CoverAndCrop);
+    }
+    let f = s
+        .strip_prefix("not-served:")
+        .with_context(|| format!("--policy {s:?}: expected cover-and-crop or not-served:F"))?;
+    let max_discard: f64 = f.parse().with_context(|| format!("--policy {s:?}: bad fraction"))?;
+    if !(0.0..1.0).contains(&max_discard) {
+        bail!("--policy {s:?}: the fraction must be in [0, 1)");
+    }
+    Ok(CoverPolicy::NotServed { max_discard })
+}
+
+/// Run `geloc build`.
+pub fn run(args: BuildArgs) -> anyhow::Result<ExitCode> {
+    let mut opts = BuildOptions {
+        policy: parse_policy(&args.policy)?,
+        points: match args.points {
+            PointsArg::F32 => PointsDType::F32,
+            PointsArg::F16 => PointsDType::F16,
+        },
+        jpeg_quality: args.jpeg_quality,
+        partition: parse_partition(&args.partition)?,
+        ..BuildOptions::default()
+    };
+    opts.set.target_shard_bytes = args.shard_bytes;
+    let views = StoreViews::open(&args.store).context("opening the view stores")?;
+    let pairs = TablePairs::new(&args.pairs);
+    let s = build(&views, &pairs, &args.out, &opts)
+        .with_context(|| format!("building training shards in {}", args.out.display()))?;
+    eprintln!(
+        "geloc build: {} views written, {} resumed, {} not served, {} scenes, {} pairs, {} \
+         (pair, bucket) dropped by the policy; {} shards in {}",
+        s.views_written,
+        s.views_resumed,
+        s.views_not_served,
+        s.scenes,
+        s.pairs,
+        s.pair_buckets_dropped,
+        s.manifest.shards.len(),
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partitions_and_policies_parse() {
+        assert_eq!(parse_partition("2/4").unwrap(), (2, 4));
+        assert!(parse_partition("4/4").is_err() && parse_partition("1").is_err());
+        assert_eq!(parse_policy("cover-and-crop").unwrap(), CoverPolicy::CoverAndCrop);
+        assert_eq!(
+            parse_policy("not-served:0.25").unwrap(),
+            CoverPolicy::NotServed { max_discard: 0.25 }
+        );
+        assert!(parse_policy("not-served:1.5").is_err() && parse_policy("crop").is_err());
+    }
+}
