@@ -429,7 +429,7 @@ impl DatasetManifest {
             None => true,
             Some(splits) => {
                 let s = self.split_of(scene);
-                splits.iter().any(|x| *x == s)
+                splits.contains(&s)
             }
         }
     }
