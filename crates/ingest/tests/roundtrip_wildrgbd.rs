@@ -120,3 +120,75 @@ fn bad_input_is_skipped_or_fails_naming_the_file() {
     let e = ingest_scene(ad, root, sc).unwrap_err();
     assert!(e.to_string().contains("metadata") && e.to_string().contains("\"h\""), "{e}");
 }
+
+/// A little-endian f8 `.npy` (format 1.0).
+fn npy_f8(shape: &str, v: &[f64]) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((dict.len() as u16).to_le_bytes());
+    b.extend(dict.bytes());
+    v.iter().for_each(|x| b.extend(x.to_le_bytes()));
+    b
+}
+
+/// DUSt3R's processed layout (`<cat>/<seq>/{rgb/*.jpg, depth/*.png, masks/*.png,
+/// metadata/*.npz}`), built here from the raw layout without crop or rescale.
+#[test]
+fn dust3r_processed_layout() {
+    use std::io::Write;
+    let dir = tmp();
+    let raw = dir.path().join("raw");
+    write(&raw, 1, 3);
+    let sc = "bowl/scene_000";
+    let gt = ground_truth(&raw, sc);
+    let src = raw.join("bowl/scenes/scene_000");
+    let out = dir.path().join("processed/bowl/scene_000");
+    for sub in ["rgb", "depth", "masks", "metadata"] {
+        std::fs::create_dir_all(out.join(sub)).unwrap();
+    }
+    for g in &gt {
+        let id = &g.frame_id;
+        let img =
+            image::load_from_memory(&std::fs::read(src.join(format!("rgb/{id}.png"))).unwrap())
+                .unwrap()
+                .to_rgb8();
+        let mut jpg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 75)
+            .encode(&img, img.width(), img.height(), image::ExtendedColorType::Rgb8)
+            .unwrap();
+        std::fs::write(out.join(format!("rgb/{id}.jpg")), jpg).unwrap();
+        for sub in ["depth", "masks"] {
+            std::fs::copy(src.join(format!("{sub}/{id}.png")), out.join(format!("{sub}/{id}.png")))
+                .unwrap();
+        }
+        let k = [g.k[0], 0.0, g.k[2], 0.0, g.k[1], g.k[3], 0.0, 0.0, 1.0];
+        let p: Vec<f64> = (0..16).map(|i| g.world_from_cam[(i / 4, i % 4)]).collect();
+        let f = std::fs::File::create(out.join(format!("metadata/{id}.npz"))).unwrap();
+        let mut zw = zip::ZipWriter::new(f);
+        let opt = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
+        zw.start_file("camera_intrinsics.npy", opt).unwrap();
+        zw.write_all(&npy_f8("(3, 3)", &k)).unwrap();
+        zw.start_file("camera_pose.npy", opt).unwrap();
+        zw.write_all(&npy_f8("(4, 4)", &p)).unwrap();
+        zw.finish().unwrap();
+    }
+    let ad = Registry::builtin().get("wildrgbd").unwrap();
+    let root = dir.path().join("processed");
+    let names: Vec<String> =
+        ad.list_scenes(&root, &Limits::default()).unwrap().into_iter().map(|s| s.name).collect();
+    assert_eq!(names, vec![sc]);
+    let (views, skips) = ingest_scene(ad, &root, sc).unwrap();
+    assert!(skips.is_empty(), "{skips:?}");
+    let mut m = Maxima::default();
+    compare(&views, &gt, &mut m);
+    eprintln!(
+        "wildrgbd (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e} m",
+        m.views, m.k, m.pose, m.depth_abs
+    );
+    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs <= 0.0005 + 1e-6, "{m:?}");
+}

@@ -9,6 +9,11 @@
 //! <root>/<category>/{nvs_list,camera_eval_list}.json   {"train": [...], "val": [...]}
 //! ```
 //!
+//! DUSt3R's preprocessed layout (`preprocess_wildrgbd.py` output) is read too:
+//! `<root>/<category>/<seq>/{rgb/{i:05}.jpg, depth/{i:05}.png (mm), masks/{i:05}.png,
+//! metadata/{i:05}.npz}` with npz keys `camera_intrinsics` (3x3, pixel-centre, after the crop
+//! and rescale) and `camera_pose` (camera-to-world 4x4); scene id `<category>/<seq>`.
+//!
 //! Scene id `<category>/<scene>`; frames are the rows of `cam_poses.txt`, frame id `{i:05}`.
 //! `K = reshape(3, 3).T`, taken as pixel-centre (as DUSt3R's preprocessing uses it). Poses are
 //! camera-to-world with OpenCV axes (README), metres; depth is millimetres / 1000 (metric).
@@ -175,6 +180,15 @@ impl Adapter for WildRgbd {
         for (cat, cdir) in subdirs(root)? {
             let sdir = cdir.join("scenes");
             if !sdir.is_dir() {
+                for (seq, qdir) in subdirs(&cdir)? {
+                    if qdir.join("metadata").is_dir() {
+                        scenes.push(SceneRef {
+                            dataset: NAME,
+                            name: format!("{cat}/{seq}"),
+                            root: root.to_path_buf(),
+                        });
+                    }
+                }
                 continue;
             }
             for (scene, _) in subdirs(&sdir)? {
@@ -199,6 +213,10 @@ impl Adapter for WildRgbd {
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
         let (cat, name) = scene.name.split_once('/').unwrap_or(("", &scene.name));
+        let processed = scene.root.join(cat).join(name);
+        if processed.join("metadata").is_dir() {
+            return self.read_processed(scene, &processed, limits, sink);
+        }
         let dir = scene.root.join(cat).join("scenes").join(name);
         let poses_path = dir.join("cam_poses.txt");
         if !poses_path.is_file() {
@@ -237,6 +255,60 @@ impl Adapter for WildRgbd {
 }
 
 impl WildRgbd {
+    fn read_processed(
+        &self,
+        scene: &SceneRef,
+        dir: &Path,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError> {
+        let mut ids: Vec<String> = super::part2_util::entries(&dir.join("metadata"))?
+            .iter()
+            .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(".npz").map(str::to_owned))
+            .collect();
+        ids.sort();
+        for id in ids {
+            let item = match self.processed_view(scene, dir, &id, limits) {
+                Ok(v) => SceneItem::View(Box::new(v)),
+                Err(f) => f.item(&scene.name, &id),
+            };
+            if sink(item).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn processed_view(
+        &self,
+        scene: &SceneRef,
+        dir: &Path,
+        stem: &str,
+        limits: &Limits,
+    ) -> Result<RawView, Fault> {
+        let npz_path = dir.join(format!("metadata/{stem}.npz"));
+        let fault = |e: &dyn std::fmt::Display| Fault::new(&npz_path, "bad_camera", format!("{e}"));
+        let mut z = crate::formats::npz::Npz::open(&npz_path, limits).map_err(|e| fault(&e))?;
+        let kv =
+            z.array("camera_intrinsics").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
+        let pv = z.array("camera_pose").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
+        let (Ok(kv), Ok(pv)) = (<[f64; 9]>::try_from(kv), <[f64; 16]>::try_from(pv)) else {
+            return Err(fault(&format!(
+                "{}: camera_intrinsics must be 3x3 and camera_pose 4x4",
+                npz_path.display()
+            )));
+        };
+        let bad = |e: geloc_core::CoreError| {
+            Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
+        };
+        let k = Intrinsics::from_matrix(&Matrix3::from_row_slice(&kv)).map_err(bad)?;
+        let pose = world_from_cam_row_major_4x4(PoseDirection::CamToWorld, &pv).map_err(bad)?;
+        let img_path = dir.join(format!("rgb/{stem}.jpg"));
+        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let meta = Metadata { k: [[0.0; 3]; 3], w, h };
+        self.finish_view(scene, dir, stem, rgb, (w, h), k, pose, &meta, img_path, limits)
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn view(
         &self,
@@ -258,6 +330,24 @@ impl WildRgbd {
         })?;
         let img_path = dir.join(format!("rgb/{stem}.png"));
         let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        self.finish_view(scene, dir, stem, rgb, (w, h), k, pose, meta, img_path, limits)
+    }
+
+    /// Size check, depth (mm PNG), optional mask: shared by both layouts.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_view(
+        &self,
+        scene: &SceneRef,
+        dir: &Path,
+        stem: &str,
+        rgb: crate::adapter::RgbImage,
+        (w, h): (u32, u32),
+        k: Intrinsics,
+        pose: geloc_core::WorldFromCam,
+        meta: &Metadata,
+        img_path: std::path::PathBuf,
+        limits: &Limits,
+    ) -> Result<RawView, Fault> {
         if (meta.w, meta.h) != (w, h) {
             return Err(Fault::new(
                 &img_path,
