@@ -1,7 +1,9 @@
 """Shared fixture of the geloc Python tests: a real training-shard set and pair table written
 by the Rust builder (geloc.write_synthetic_set), and the mixture spec used over it."""
 
+import atexit
 import pathlib
+import shutil
 import tempfile
 
 import pytest
@@ -29,6 +31,7 @@ def synthetic_set():
     """(manifest, table, toml path) of the shared set, built once per process."""
     if "set" not in _CACHE:
         d = pathlib.Path(tempfile.mkdtemp(prefix="geloc-py-"))
+        atexit.register(shutil.rmtree, d, True)
         manifest, table = geloc.write_synthetic_set(str(d), scenes=4, frames=6, seed=3)
         toml = d / "mix.toml"
         toml.write_text(MIX_TOML)

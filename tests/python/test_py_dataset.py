@@ -7,7 +7,6 @@ import os
 import pathlib
 import pickle
 import shutil
-import tempfile
 
 import numpy as np
 import pytest
@@ -154,10 +153,10 @@ def test_pickle_reopens_and_pid_change_reopens():
     assert ds.shards.reader is not old
 
 
-def test_corrupted_record_names_shard_and_record():
+def test_corrupted_record_names_shard_and_record(tmp_path):
     manifest, table, toml = synthetic_set()
     src = pathlib.Path(manifest).parent
-    dst = pathlib.Path(tempfile.mkdtemp(prefix="geloc-corrupt-")) / "shards"
+    dst = tmp_path / "shards"
     shutil.copytree(src, dst)
     shard = sorted(x for x in dst.iterdir() if x.name != "manifest.json")[0]
     data = bytearray(shard.read_bytes())
