@@ -156,3 +156,79 @@ fn bad_input_is_skipped_or_fails_naming_the_file() {
     let e = ad.list_scenes(&root.join("depths"), &Limits::default()).unwrap_err();
     assert!(e.to_string().contains("not a staticthings3d layout"), "{e}");
 }
+
+/// A little-endian f8 `.npy` (format 1.0).
+fn npy_f8(shape: &str, v: &[f64]) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend((dict.len() as u16).to_le_bytes());
+    b.extend(dict.bytes());
+    v.iter().for_each(|x| b.extend(x.to_le_bytes()));
+    b
+}
+
+/// DUSt3R's processed layout, built here from the ground truth (no resize).
+#[test]
+fn dust3r_processed_layout() {
+    use std::io::Write;
+    let dir = tmp();
+    let raw = dir.path().join("raw");
+    write(&raw, 1, 4);
+    let sc = "TRAIN/A/0000";
+    let gt = ground_truth(&raw, sc);
+    let out = dir.path().join("processed").join(sc);
+    for g in &gt {
+        let (n, cam) = g.frame_id.split_once('_').unwrap();
+        let d = out.join(cam);
+        std::fs::create_dir_all(&d).unwrap();
+        for (pass, tag) in [("frames_cleanpass", "clean"), ("frames_finalpass", "final")] {
+            let png =
+                std::fs::read(raw.join(pass).join(sc).join(format!("{cam}/{n}.png"))).unwrap();
+            let img = image::load_from_memory(&png).unwrap().to_rgb8();
+            let mut jpg = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 80)
+                .encode(&img, img.width(), img.height(), image::ExtendedColorType::Rgb8)
+                .unwrap();
+            std::fs::write(d.join(format!("{n}_{tag}.jpg")), jpg).unwrap();
+        }
+        let exr = geloc_ingest::formats::exr::encode_exr_depth(
+            g.width as usize,
+            g.height as usize,
+            g.depth.as_ref().unwrap(),
+            false,
+        )
+        .unwrap();
+        std::fs::write(d.join(format!("{n}.exr")), exr).unwrap();
+        let k = [g.k[0], 0.0, g.k[2], 0.0, g.k[1], g.k[3], 0.0, 0.0, 1.0];
+        let p: Vec<f64> = (0..16).map(|i| g.world_from_cam[(i / 4, i % 4)]).collect();
+        let f = std::fs::File::create(d.join(format!("{n}.npz"))).unwrap();
+        let mut zw = zip::ZipWriter::new(f);
+        let opt = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
+        zw.start_file("intrinsics.npy", opt).unwrap();
+        zw.write_all(&npy_f8("(3, 3)", &k)).unwrap();
+        zw.start_file("cam2world.npy", opt).unwrap();
+        zw.write_all(&npy_f8("(4, 4)", &p)).unwrap();
+        zw.finish().unwrap();
+    }
+    let root = dir.path().join("processed");
+    let ad = StaticThings3D::default();
+    let names: Vec<String> =
+        ad.list_scenes(&root, &Limits::default()).unwrap().into_iter().map(|s| s.name).collect();
+    assert_eq!(names, vec![sc]);
+    let (views, skips) = ingest_scene(&ad, &root, sc).unwrap();
+    assert!(skips.is_empty(), "{skips:?}");
+    let mut m = Maxima::default();
+    compare(&views, &gt, &mut m);
+    let (fin, _) = ingest_scene(&StaticThings3D::with_pass(Pass::Final), &root, sc).unwrap();
+    assert!(fin[0].source.to_string_lossy().ends_with("0006_final.jpg"));
+    eprintln!(
+        "staticthings3d (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e}",
+        m.views, m.k, m.pose, m.depth_abs
+    );
+    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
+}

@@ -8,6 +8,11 @@
 //! <root>/intrinsics/TRAIN/{A,B,C}/{seq}/{n:04}.float3               K 3x3, shared by both cameras
 //! ```
 //!
+//! DUSt3R's processed layout (`preprocess_staticthings3d.py` output) is read too, when the
+//! root has no `frames_*pass/` folder: `<root>/TRAIN/{A,B,C}/{seq}/{left,right}/{n:04}_clean.jpg`,
+//! `{n:04}_final.jpg`, `{n:04}.exr` (f32 depth) and `{n:04}.npz` with `intrinsics` (3x3,
+//! rescaled) and `cam2world` (4x4 camera-to-world).
+//!
 //! Scene id `TRAIN/A/0000` (any split folder is accepted), frame id `{n:04}_{left|right}`;
 //! frames are the pose files of the scene.
 //! The intrinsics file has no camera level (robustmvd's converter links it into `left/` and
@@ -101,6 +106,11 @@ impl Adapter for StaticThings3D {
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
         let frames = root.join(self.pass.dir());
+        if !frames.is_dir() {
+            if let Some(scenes) = processed_scenes(root)? {
+                return Ok(scenes);
+            }
+        }
         if !frames.is_dir() || !root.join("poses").is_dir() {
             return Err(AdapterError::Incompatible {
                 dataset: NAME,
@@ -140,6 +150,9 @@ impl Adapter for StaticThings3D {
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
         let img_dir = scene.root.join(self.pass.dir()).join(&scene.name);
+        if !scene.root.join(self.pass.dir()).is_dir() && scene.root.join(&scene.name).is_dir() {
+            return self.read_processed(scene, limits, sink);
+        }
         if !img_dir.is_dir() {
             return Err(AdapterError::Missing {
                 path: img_dir,
@@ -177,6 +190,35 @@ impl Adapter for StaticThings3D {
     }
 }
 
+fn has_npz(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut it| {
+        it.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "npz")))
+    })
+}
+
+/// Scenes of a DUSt3R-processed root, `None` when it is not one.
+fn processed_scenes(root: &Path) -> Result<Option<Vec<SceneRef>>, AdapterError> {
+    if !root.is_dir() {
+        return Ok(None);
+    }
+    let mut scenes = Vec::new();
+    for (split, sdir) in subdirs(root)? {
+        for (letter, ldir) in subdirs(&sdir)? {
+            for (seq, qdir) in subdirs(&ldir)? {
+                if CAMERAS.iter().any(|c| has_npz(&qdir.join(c))) {
+                    scenes.push(SceneRef {
+                        dataset: NAME,
+                        name: format!("{split}/{letter}/{seq}"),
+                        root: root.to_path_buf(),
+                    });
+                }
+            }
+        }
+    }
+    scenes.sort();
+    Ok((!scenes.is_empty()).then_some(scenes))
+}
+
 fn float3_matrix<const N: usize>(
     path: &Path,
     limits: &Limits,
@@ -198,6 +240,102 @@ fn float3_matrix<const N: usize>(
 }
 
 impl StaticThings3D {
+    fn read_processed(
+        &self,
+        scene: &SceneRef,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError> {
+        let dir = scene.root.join(&scene.name);
+        let mut frames: Vec<(String, &str)> = Vec::new();
+        for cam in CAMERAS {
+            let d = dir.join(cam);
+            if !d.is_dir() {
+                continue;
+            }
+            for p in entries(&d)? {
+                if let Some(n) =
+                    p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".npz"))
+                {
+                    frames.push((n.to_owned(), cam));
+                }
+            }
+        }
+        frames.sort();
+        for (n, cam) in frames {
+            let id = format!("{n}_{cam}");
+            let item = match self.processed_view(scene, &dir.join(cam), &n, cam, limits) {
+                Ok(v) => SceneItem::View(Box::new(v)),
+                Err(f) => f.item(&scene.name, &id),
+            };
+            if sink(item).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn processed_view(
+        &self,
+        scene: &SceneRef,
+        dir: &Path,
+        n: &str,
+        cam: &str,
+        limits: &Limits,
+    ) -> Result<RawView, Fault> {
+        let npz_path = dir.join(format!("{n}.npz"));
+        let fault = |e: &dyn std::fmt::Display| Fault::new(&npz_path, "bad_camera", format!("{e}"));
+        let mut z = crate::formats::npz::Npz::open(&npz_path, limits).map_err(|e| fault(&e))?;
+        let kv = z.array("intrinsics").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
+        let pv = z.array("cam2world").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
+        let (Ok(kv), Ok(pv)) = (<[f64; 9]>::try_from(kv), <[f64; 16]>::try_from(pv)) else {
+            return Err(fault(&format!(
+                "{}: intrinsics must be 3x3 and cam2world 4x4",
+                npz_path.display()
+            )));
+        };
+        let bad = |e: geloc_core::CoreError| {
+            Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
+        };
+        let k = Intrinsics::from_matrix(&Matrix3::from_row_slice(&kv)).map_err(bad)?;
+        let pose = world_from_cam_row_major_4x4(PoseDirection::CamToWorld, &pv).map_err(bad)?;
+        let suffix = match self.pass {
+            Pass::Clean => "clean",
+            Pass::Final => "final",
+        };
+        let img_path = dir.join(format!("{n}_{suffix}.jpg"));
+        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let depth_path = dir.join(format!("{n}.exr"));
+        if !depth_path.is_file() {
+            return Err(Fault::new(&depth_path, "missing_depth", "depth EXR not found"));
+        }
+        let exr = crate::formats::exr::read_exr_depth(&depth_path, limits)
+            .map_err(|e| Fault::new(&depth_path, "bad_depth", e))?;
+        let (mut depth, _) = depth_f32(&depth_path, (exr.width, exr.height), (w, h), exr.data)?;
+        if let Some(t) = self.background_above {
+            for v in depth.data_mut() {
+                if *v > t {
+                    *v = 0.0;
+                }
+            }
+        }
+        Ok(RawView {
+            dataset: NAME,
+            scene: scene.name.clone(),
+            frame_id: format!("{n}_{cam}"),
+            rgb,
+            width: w,
+            height: h,
+            depth: Some(depth),
+            depth_source: DepthSource::Dataset,
+            intrinsics: k,
+            world_from_cam: pose,
+            metric: false,
+            has_depth: true,
+            source: img_path,
+        })
+    }
+
     fn view(
         &self,
         scene: &SceneRef,
