@@ -217,6 +217,14 @@ fn strict_stops_at_the_first_skip_without_committing() {
     let fresh = out.with_file_name("fresh");
     ingest(&fake, &opts(&root, &fresh, 1)).unwrap();
     assert_eq!(dir_bytes(&out), dir_bytes(&fresh));
+    // --strict on a store whose scenes were finished with skips by a non-strict run stops
+    // too; a non-strict rerun recommits the same bytes without reading anything.
+    o.strict = true;
+    assert!(matches!(ingest(&fake, &o).unwrap_err(), IngestError::Strict { .. }));
+    o.strict = false;
+    let again = ingest(&fake, &o).unwrap();
+    assert_eq!(again.resumed_records, 5);
+    assert_eq!(dir_bytes(&out), dir_bytes(&fresh));
 }
 
 #[test]

@@ -423,6 +423,15 @@ pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestRepor
     for (s, (_, split)) in done.scenes.iter().zip(&plan.selected) {
         log.add_scene(dataset, &s.scene, split.clone(), s.views, &s.skips);
     }
+    if opts.strict {
+        // Scenes finished by an earlier (non-strict) run count too.
+        if let Some(first) = done.scenes.iter().flat_map(|s| s.skips.first()).next() {
+            log.sort();
+            log.stopped_at = Some(first.clone());
+            write_atomic(&out.join(INGEST_LOG_NAME), &log.to_json(), opts.fsync)?;
+            return Err(IngestError::Strict { entry: Box::new(first.clone()) });
+        }
+    }
     let start = done.scenes.len();
     let todo = &plan.selected[start..];
     let (pool, window) = pool(opts)?;
