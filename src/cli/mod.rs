@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod ingest;
+mod pairs;
+mod plan;
 mod pnp;
 mod shard;
 mod synth;
@@ -36,6 +38,10 @@ enum Command {
     Shard(shard::ShardArgs),
     /// Solve PnP problems of a PNPB file with the weighted RANSAC (paper or robust mode).
     Pnp(pnp::PnpArgs),
+    /// Mine covisible pairs from a view store or import DUSt3R-family pair files.
+    Pairs(pairs::PairsArgs),
+    /// Epoch plans of a pair mixture: which pairs each rank gets at each step.
+    Plan(plan::PlanArgs),
 }
 
 /// Run a parsed command line.
@@ -45,5 +51,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
         Command::Pnp(args) => pnp::run(args),
+        Command::Pairs(args) => pairs::run(args),
+        Command::Plan(args) => plan::run(args),
     }
 }
