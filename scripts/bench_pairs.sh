@@ -13,7 +13,11 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 PROFILE="${GELOC_BENCH_PROFILE:-release}"
 args=("$@")
 has_size=0
-for a in "$@"; do [[ "$a" =~ ^[0-9]+$ ]] && has_size=1; done
+prev=""
+for a in "$@"; do
+  [[ "$a" =~ ^[0-9]+$ && ! "$prev" =~ ^--(threads|width|height)$ ]] && has_size=1
+  prev="$a"
+done
 [ "$has_size" = 1 ] || args+=(100 1000 10000)
 (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-pairs --example bench_mine)
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
