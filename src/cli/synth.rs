@@ -1,6 +1,7 @@
 //! `geloc synth`: render a deterministic synthetic scene with exact ground truth and write it
 //! in the neutral layout of [`geloc_synth::neutral`] (RGB PNG, 16-bit millimetre depth PNG,
-//! f32 depth EXR, one camera JSON per frame, scene.json).
+//! f32 depth EXR, one camera JSON per frame, scene.json), or, with `--layout <dataset>`, write
+//! synthetic scenes in that dataset's native raw layout through [`geloc_layouts`].
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,24 +28,47 @@ Output: DIR/scene.json, DIR/rgb/NNNNNN.png, DIR/depth_mm/NNNNNN.png (uint16 mill
 DIR/depth_exr/NNNNNN.exr (f32 metres, channel Z), DIR/cameras/NNNNNN.json (K, world_from_cam
 4x4 row-major, OpenCV axes). The same arguments always give byte-identical files.
 
+Layouts: `geloc synth --layout <dataset> --scenes K --out DIR` writes K synthetic scenes in
+the dataset's raw release layout (real file names, encodings, units and camera conventions)
+plus DIR/_geloc_ground_truth/ (exact K, poses and depth per frame) for round-trip tests.
+
 Exit codes: 0 ok, 2 bad usage or bad input.";
+
+fn after_help() -> String {
+    let mut s = String::from(AFTER_HELP);
+    s.push_str("\n\nAvailable layouts (--layout):");
+    for l in geloc_layouts::registry() {
+        s.push_str(&format!("\n  {:<16} {}", l.name(), l.description()));
+    }
+    s
+}
+
+fn layout_names() -> String {
+    geloc_layouts::registry().iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
+}
 
 /// Arguments of `geloc synth`.
 #[derive(Debug, Args)]
-#[command(after_help = AFTER_HELP)]
+#[command(after_help = after_help())]
 pub struct SynthArgs {
-    /// Scene family and camera motion.
-    #[arg(long, value_enum)]
-    rig: RigArg,
-    /// Number of frames to render.
+    /// Scene family and camera motion (neutral layout).
+    #[arg(long, value_enum, required_unless_present = "layout", conflicts_with = "layout")]
+    rig: Option<RigArg>,
+    /// Write the scenes in this dataset's native raw layout instead (names listed below).
+    #[arg(long, value_name = "DATASET")]
+    layout: Option<String>,
+    /// Number of scenes to write with --layout.
+    #[arg(long, default_value_t = 2)]
+    scenes: usize,
+    /// Number of frames to render (per scene with --layout).
     #[arg(long, default_value_t = 8)]
     frames: usize,
-    /// Image width in pixels.
-    #[arg(long, default_value_t = 320)]
-    width: usize,
-    /// Image height in pixels.
-    #[arg(long, default_value_t = 240)]
-    height: usize,
+    /// Image width in pixels [default: 320; with --layout, the dataset's typical size].
+    #[arg(long)]
+    width: Option<usize>,
+    /// Image height in pixels [default: 240; with --layout, the dataset's typical size].
+    #[arg(long)]
+    height: Option<usize>,
     /// Seed of the scene and cameras.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -81,11 +105,18 @@ impl From<RigArg> for Rig {
 
 /// Run `geloc synth`.
 pub fn run(args: SynthArgs) -> anyhow::Result<ExitCode> {
+    if let Some(name) = &args.layout {
+        return run_layout(name, &args);
+    }
+    let Some(rig) = args.rig else {
+        eprintln!("error: one of --rig or --layout is required");
+        return Ok(ExitCode::from(EXIT_BAD_INPUT));
+    };
     let spec = SceneSpec {
-        rig: args.rig.into(),
+        rig: rig.into(),
         frames: args.frames,
-        width: args.width,
-        height: args.height,
+        width: args.width.unwrap_or(320),
+        height: args.height.unwrap_or(240),
         seed: args.seed,
         holes: !args.no_holes,
     };
@@ -129,4 +160,43 @@ pub fn run(args: SynthArgs) -> anyhow::Result<ExitCode> {
         summary.mm_overflow_total
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `geloc synth --layout NAME`: write synthetic scenes in a dataset's native layout.
+fn run_layout(name: &str, args: &SynthArgs) -> anyhow::Result<ExitCode> {
+    let Some(layout) = geloc_layouts::get(name) else {
+        eprintln!("error: unknown layout {name:?}; available layouts: {}", layout_names());
+        return Ok(ExitCode::from(EXIT_BAD_INPUT));
+    };
+    if args.scenes == 0 || args.frames < 2 {
+        eprintln!("error: --layout needs --scenes >= 1 and --frames >= 2");
+        return Ok(ExitCode::from(EXIT_BAD_INPUT));
+    }
+    let spec = geloc_layouts::LayoutSpec {
+        scenes: args.scenes,
+        frames: args.frames,
+        width: args.width,
+        height: args.height,
+        seed: args.seed,
+    };
+    match layout.write(&spec, &args.out) {
+        Ok(s) => {
+            println!(
+                "wrote {} scenes, {} frames, {} files in the {} layout to {}",
+                s.scenes,
+                s.frames,
+                s.files,
+                layout.name(),
+                args.out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(
+            e @ (geloc_layouts::LayoutError::InvalidSpec(_) | geloc_layouts::LayoutError::Synth(_)),
+        ) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(EXIT_BAD_INPUT))
+        }
+        Err(e) => Err(e).with_context(|| format!("writing the {name} layout")),
+    }
 }
