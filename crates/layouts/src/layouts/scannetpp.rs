@@ -33,7 +33,7 @@ pub struct ScannetPp;
 
 /// Scene id of scene `k` (ScanNet++ ids are 10 hex digits).
 pub fn scene_id(k: usize) -> String {
-    format!("{:010x}", 0x0a5b_7c3d_00_u64 + 0x1_0f1 * k as u64)
+    format!("{:010x}", 0x0a_5b7c_3d00_u64 + 0x10f1 * k as u64)
 }
 
 /// Whether pixel (u, v) of a `w x h` frame is anonymised in the mask.
