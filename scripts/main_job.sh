@@ -1,21 +1,24 @@
 #!/usr/bin/env bash
-# The main job on embedded synthetic data. Grows into `geloc demo` as stages land.
-#
-# For now: build geloc (release) and render one small synthetic scene per camera rig with
-# exact ground truth (RGB PNG, 16-bit mm depth PNG, f32 depth EXR, per-frame K and
-# world_from_cam JSON, scene.json) into OUT/<rig>. Usage: bash scripts/main_job.sh [OUT]
+# The main job: build geloc (release) and run `geloc demo` (docs/DEMO.md) into OUT
+# (default out/demo): every dataset with a layout writer and an ingest adapter is synthesized
+# in its native layout, ingested, mined, planned and built into training shards.
+# Usage: bash scripts/main_job.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
-out="${1:-out/main_job}"
+out="${1:-out/demo}"
 cargo build --release --locked
 geloc="$CARGO_TARGET_DIR/release/geloc"
 "$geloc" --version
-for rig in orbit indoor drive scattered walk stereo; do
-  rm -rf "${out:?}/$rig"
-  "$geloc" synth --rig "$rig" --frames 8 --width 320 --height 240 --seed 1 --out "$out/$rig"
-done
+start=$(date +%s)
+"$geloc" demo --out "$out" --force
 echo
-echo "main job done: one synthetic scene per rig under $out/<rig>/"
-echo "  (scene.json, rgb/, depth_mm/, depth_exr/, cameras/ for each of:" \
-  "orbit indoor drive scattered walk stereo)"
+echo "main job done in $(( $(date +%s) - start )) s"
+echo "  summary: $out/summary.json"
+echo "  plan:    $out/plan/epoch-0.json"
+echo "  shards:  $out/train/<dataset>/manifest.json"
+if [ -f "$out/qa/report.html" ]; then
+  echo "  QA report: $out/qa/report.html"
+else
+  echo "  QA report: not produced (the QA stage is not available yet)"
+fi
