@@ -6,11 +6,12 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-mod demo;
+mod check;
 mod ingest;
 mod pairs;
 mod plan;
 mod pnp;
+mod report;
 mod shard;
 mod synth;
 
@@ -31,8 +32,6 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the whole pipeline on small synthetic data (the README's first command).
-    Demo(demo::DemoArgs),
     /// Read a dataset's raw release and write a view store (docs/VIEW_STORE.md).
     Ingest(ingest::IngestArgs),
     /// Render a synthetic scene with exact ground truth (RGB, depth, K, world_from_cam).
@@ -45,17 +44,22 @@ enum Command {
     Pairs(pairs::PairsArgs),
     /// Epoch plans of a pair mixture: which pairs each rank gets at each step.
     Plan(plan::PlanArgs),
+    /// Check pairs: overlap, depth consistency, GCR applicability, pose recovery, flags.
+    Check(check::CheckArgs),
+    /// Offline HTML QA report (inline SVG plots) and parquet tables from a check.
+    Report(report::ReportArgs),
 }
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Demo(args) => demo::run(args),
         Command::Ingest(args) => ingest::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
         Command::Pnp(args) => pnp::run(args),
         Command::Pairs(args) => pairs::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Check(args) => check::run(args),
+        Command::Report(args) => report::run(args),
     }
 }
