@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod check;
+mod demo;
 mod ingest;
 mod pairs;
 mod plan;
@@ -32,6 +33,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the whole pipeline on small synthetic data (the README's first command).
+    Demo(demo::DemoArgs),
     /// Read a dataset's raw release and write a view store (docs/VIEW_STORE.md).
     Ingest(ingest::IngestArgs),
     /// Render a synthetic scene with exact ground truth (RGB, depth, K, world_from_cam).
@@ -53,6 +56,7 @@ enum Command {
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Demo(args) => demo::run(args),
         Command::Ingest(args) => ingest::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
