@@ -225,7 +225,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             ),
         );
     }
-    progress(t0, "QA checker: not available yet (crates/qa is not committed); stage skipped");
+    progress(t0, "QA check: not wired into the demo yet (run `geloc check` / `geloc report` on DIR/train); stage skipped");
 
     let summary = summary_json(&a, &rows, planned.hash);
     let summary_path = a.out.join("summary.json");
@@ -233,7 +233,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     print_table(&rows);
     println!("summary: {}", summary_path.display());
     println!("plan:    {}", plan_path.display());
-    println!("QA report: not available yet (the checker crate geloc-qa has not landed)");
+    println!("QA report: not produced (the check stage is not wired into the demo yet)");
     Ok(if failed { ExitCode::from(super::EXIT_CHECK_FAILED) } else { ExitCode::SUCCESS })
 }
 
