@@ -148,7 +148,7 @@ pub fn bars(title: &str, xlabel: &str, items: &[(String, u64)]) -> String {
             (H - B - y).max(0.0),
             PAL[2],
             x + slot / 2.0,
-            H - B + 24.0,
+            H - B + 12.0,
             esc(label),
             x + slot / 2.0,
             (y - 3.0).max(30.0),
