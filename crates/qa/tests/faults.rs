@@ -144,7 +144,11 @@ fn swapped_views_in_a_pair_table_are_flagged() {
         let diff = (row.overlap_ab - row.overlap_ba).abs();
         if diff > 2.0 * cfg.thresholds.max_table_overlap_diff {
             asymmetric += 1;
-            assert!(swapped.has(Flag::TableMismatch), "{}", summary(std::slice::from_ref(&swapped)));
+            assert!(
+                swapped.has(Flag::TableMismatch),
+                "{}",
+                summary(std::slice::from_ref(&swapped))
+            );
         }
         if diff <= cfg.thresholds.max_table_overlap_diff {
             assert!(!swapped.has(Flag::TableMismatch));
