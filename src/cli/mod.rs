@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod build;
 mod check;
 mod demo;
 mod ingest;
@@ -41,6 +42,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Inspect or verify shard files and shard sets (docs/FORMAT.md).
     Shard(shard::ShardArgs),
+    /// Build training shards (docs/TRAINING_SHARDS.md) from view stores and pair tables.
+    Build(build::BuildArgs),
     /// Solve PnP problems of a PNPB file with the weighted RANSAC (paper or robust mode).
     Pnp(pnp::PnpArgs),
     /// Mine covisible pairs from a view store or import DUSt3R-family pair files.
@@ -61,6 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => synth::run(args),
         Command::Shard(args) => shard::run(args),
         Command::Pnp(args) => pnp::run(args),
+        Command::Build(args) => build::run(args),
         Command::Pairs(args) => pairs::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Check(args) => check::run(args),
