@@ -231,6 +231,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let summary_path = a.out.join("summary.json");
     write_json(&summary_path, &summary)?;
     print_table(&rows);
+    for (ds, r) in &rows {
+        if r.status == "ok" && r.mined > 0 && r.drawn == 0 {
+            println!("note: {ds}: no mined pair serves a plan bucket (stored images smaller than the 512-wide buckets), so the plan draws none");
+        }
+    }
     println!("summary: {}", summary_path.display());
     println!("plan:    {}", plan_path.display());
     println!("QA report: not produced (the check stage is not wired into the demo yet)");
