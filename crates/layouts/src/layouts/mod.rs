@@ -2,14 +2,14 @@
 //! Add a writer: a module here, and one line in [`all`].
 
 pub mod arkitscenes;
+pub mod blendedmvs;
 pub mod co3d;
+pub mod habitat;
 pub mod megadepth;
 pub(crate) mod part1_util;
-pub mod scannetpp;
 pub(crate) mod part2_util;
-pub mod blendedmvs;
-pub mod habitat;
 pub mod realestate10k;
+pub mod scannetpp;
 pub mod staticthings3d;
 pub mod wildrgbd;
 
