@@ -11,6 +11,8 @@ pub(crate) mod part2_util;
 pub mod realestate10k;
 pub mod scannetpp;
 pub mod staticthings3d;
+pub mod waymo;
+pub(crate) mod waymo_pb;
 pub mod wildrgbd;
 
 use crate::Layout;
@@ -27,5 +29,6 @@ pub fn all() -> Vec<Box<dyn Layout>> {
         Box::new(realestate10k::RealEstate10K),
         Box::new(staticthings3d::StaticThings3D),
         Box::new(wildrgbd::WildRgbd),
+        Box::new(waymo::Waymo),
     ]
 }
