@@ -9,6 +9,8 @@
 //!   rollover, crash-safe resumption and the manifest ([`ShardSetWriter`]).
 //! * [`reader`]: the memory-mapped, validating reader ([`ShardReader`]) with
 //!   [`VerifyPolicy`]; [`view`]: borrowed [`Record`] and [`FieldView`] accessors.
+//! * [`merge`]: copy runs of records of several sets into one ([`merge::concat_runs`]),
+//!   how partition outputs are merged byte-identically.
 //! * [`sample`]: deterministic demo data for tests and benchmarks.
 //! * [`manifest`]: the manifest, [`ShardSet`] (global ids, key lookup) and
 //!   [`verify_manifest`].
@@ -51,6 +53,7 @@
 pub mod error;
 pub mod format;
 pub mod manifest;
+pub mod merge;
 pub mod reader;
 pub mod record;
 pub mod sample;

@@ -39,6 +39,12 @@ impl Default for SetOptions {
     }
 }
 
+/// A record to append: freshly encoded, or stored bytes copied from another shard.
+enum Payload<'e, 'r> {
+    Encoded(&'e crate::record::Encoded<'r>),
+    Stored(&'e [u8]),
+}
+
 enum Current {
     None,
     Writing(Box<ShardWriter>),
@@ -196,7 +202,27 @@ impl ShardSetWriter {
     /// Append a record (rolling over to a new shard when the current one is full).
     pub fn push(&mut self, rec: &OwnedRecord) -> Result<()> {
         let enc = encode(&self.schema, rec, &self.opts.limits)?;
-        let (len, xxh3) = (enc.len(), enc.xxh3());
+        self.push_payload(&rec.key, Payload::Encoded(&enc))
+    }
+
+    /// Append a record read from another shard of the same schema, copying its stored
+    /// bytes (checksum verified when it was read) instead of re-encoding it; the result is
+    /// byte-identical to pushing the decoded record. Used by [`crate::merge`].
+    pub fn push_stored(&mut self, rec: &crate::view::Record<'_>) -> Result<()> {
+        let stored = rec.stored_bytes();
+        if stored.len() % 8 != 0 {
+            let detail =
+                format!("record '{}' has {} bytes, not a multiple of 8", rec.key(), stored.len());
+            return Err(ShardError::Malformed { path: self.dir.clone(), detail });
+        }
+        self.push_payload(rec.key(), Payload::Stored(stored))
+    }
+
+    fn push_payload(&mut self, key: &str, payload: Payload<'_, '_>) -> Result<()> {
+        let (len, xxh3) = match &payload {
+            Payload::Encoded(enc) => (enc.len(), enc.xxh3()),
+            Payload::Stored(b) => (b.len() as u64, xxhash_rust::xxh3::xxh3_64(b)),
+        };
         let (count, data) = match &self.current {
             Current::None => (0, 0),
             Current::Writing(w) => (w.len(), w.data_bytes()),
@@ -212,9 +238,14 @@ impl ShardSetWriter {
             self.open_next()?;
         }
         match &mut self.current {
-            Current::Writing(w) => {
-                w.push_encoded(&rec.key, &enc, xxh3)?;
-            }
+            Current::Writing(w) => match payload {
+                Payload::Encoded(enc) => {
+                    w.push_encoded(key, enc, xxh3)?;
+                }
+                Payload::Stored(b) => {
+                    w.push_stored(key, b, xxh3)?;
+                }
+            },
             Current::Matching { reader, pos, data } => {
                 let mismatch = |detail: String| ShardError::ResumeMismatch {
                     path: reader.path().to_path_buf(),
@@ -227,9 +258,9 @@ impl ShardSetWriter {
                     )));
                 }
                 let e = reader.entry(*pos)?;
-                let same = e.length == len && e.xxh3 == xxh3 && reader.key(*pos)? == rec.key;
+                let same = e.length == len && e.xxh3 == xxh3 && reader.key(*pos)? == key;
                 if !same {
-                    return Err(mismatch(format!("record {} ('{}') differs", *pos, rec.key)));
+                    return Err(mismatch(format!("record {} ('{key}') differs", *pos)));
                 }
                 *pos += 1;
                 *data += len;

@@ -164,6 +164,31 @@ impl ShardWriter {
         Ok(self.len() - 1)
     }
 
+    /// Append a record given as its stored bytes (as read from a shard: the record's
+    /// directory and payloads, `stored.len()` a multiple of 8) with its xxh3; used to copy
+    /// records between shard sets without re-encoding them.
+    pub(crate) fn push_stored(&mut self, key: &str, stored: &[u8], xxh3: u64) -> Result<u64> {
+        if self.len() >= self.limits.max_records {
+            return Err(ShardError::LimitExceeded {
+                path: self.final_path.clone(),
+                what: "record count",
+                value: self.len() + 1,
+                limit: self.limits.max_records,
+            });
+        }
+        let entry = IndexEntry {
+            offset: self.pos,
+            length: stored.len() as u64,
+            xxh3,
+            key_offset: self.keys.len() as u64,
+            key_len: key.len() as u64,
+        };
+        self.write(stored, false)?;
+        self.keys.extend_from_slice(key.as_bytes());
+        self.entries.push(entry);
+        Ok(self.len() - 1)
+    }
+
     /// Append the tables and footer, fsync, rename into place.
     pub fn finish(mut self) -> Result<ShardSummary> {
         let n = self.entries.len();

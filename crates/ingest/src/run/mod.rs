@@ -26,6 +26,7 @@ use crate::store::{
 };
 
 pub mod journal;
+pub mod merge;
 mod pipeline;
 mod resume;
 
@@ -56,6 +57,11 @@ pub struct IngestOptions {
     pub limits: Limits,
     /// Store options overriding the manifest's `[store]`.
     pub store: Option<StoreOptions>,
+    /// Only the scenes of this partition (`xxh3("<dataset>/<scene>") % N == i`, see
+    /// [`geloc_core::partition`]); the default 0/1 takes every scene. The partition is part
+    /// of the configuration (`config.partition`, absent for 0/1); [`merge`] combines the
+    /// stores of all partitions into the store a single run writes.
+    pub partition: geloc_core::Partition,
 }
 
 impl IngestOptions {
@@ -73,6 +79,7 @@ impl IngestOptions {
             fsync: true,
             limits: Limits::default(),
             store: None,
+            partition: geloc_core::Partition::ALL,
         }
     }
 }
@@ -129,6 +136,15 @@ pub enum IngestError {
     /// The rayon pool could not be built.
     #[error("thread pool: {0}")]
     Pool(String),
+    /// Partition stores cannot be merged (missing or duplicate partitions, different
+    /// configurations, an incomplete store).
+    #[error("{}: cannot merge: {detail}", path.display())]
+    Merge {
+        /// The partition store (or output directory) at fault.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
 }
 
 /// The result of a finished run.
@@ -233,8 +249,10 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
         .collect();
     let store = opts.store.or_else(|| m.map(DatasetManifest::store_options)).unwrap_or_default();
     let params = m.map_or_else(|| serde_json::json!({}), DatasetManifest::preprocessing_json);
+    // The configuration names the whole selection; a partition adds `partition` and keeps
+    // only its scenes, so that merging all partitions gives a single run's configuration.
     let names: Vec<&str> = selected.iter().map(|(s, _)| s.name.as_str()).collect();
-    let config = serde_json::json!({
+    let mut config = serde_json::json!({
         "schema": VIEW_SCHEMA_NAME,
         "dataset": adapter.name(),
         "scene_count": names.len(),
@@ -243,6 +261,15 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
         "store": store,
         "preprocessing": params,
     });
+    let part = opts.partition;
+    let mut selected = selected;
+    if !part.is_all() {
+        if let Some(obj) = config.as_object_mut() {
+            let p = serde_json::json!({"index": part.index(), "count": part.count()});
+            obj.insert(merge::PARTITION_KEY.to_owned(), p);
+        }
+        selected.retain(|(s, _)| part.contains(adapter.name(), &s.name));
+    }
     let config_xxh3 = config_hash(&config);
     Ok(Plan { listed: n_listed, selected, missing, manifest, store, params, config, config_xxh3 })
 }
