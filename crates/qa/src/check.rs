@@ -45,7 +45,9 @@ pub enum Flag {
     DepthRange,
     /// Principal point far from the image centre (K of another resolution) or fx/fy differ.
     BadIntrinsics,
-    /// The pair table's recorded overlaps disagree with the computed ones (swapped views).
+    /// A pair-table row disagrees with the training shards: a view is missing, the shards
+    /// serve none of the row's buckets, or the recorded overlaps differ from the recomputed
+    /// ones (swapped views, stale table).
     TableMismatch,
 }
 
@@ -96,7 +98,11 @@ impl Flag {
     }
 }
 
-/// What a pair table recorded for the pair (for the `table_mismatch` check).
+/// What a pair table recorded for the pair (for the `table_mismatch` check). The recorded
+/// overlaps are compared with [`PairCheck::corr_overlap_ab`] / [`PairCheck::corr_overlap_ba`]
+/// (the same definition as the miner's: depth-tested stride-8 correspondences / valid points);
+/// pass an entry only when the delivered views show (nearly) all of their stored images, since
+/// a bucket crop changes the overlaps (see `crate::shards`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableEntry {
     /// Recorded overlap a->b.
@@ -132,6 +138,15 @@ pub struct PairCheck {
     pub valid_corr: u32,
     /// `valid_corr > gcr_min`.
     pub gcr_applies: bool,
+    /// Trainer's depth-tested correspondences a->b / valid points of a (the pair-table
+    /// definition of overlap; NaN when not computed).
+    pub corr_overlap_ab: f64,
+    /// The same b->a.
+    pub corr_overlap_ba: f64,
+    /// Overlap a->b recorded by the pair table the pair was compared with (NaN: none).
+    pub table_overlap_ab: f64,
+    /// Overlap b->a recorded by the pair table (NaN: none).
+    pub table_overlap_ba: f64,
     /// Points tested for depth consistency, both directions.
     pub tested: u32,
     /// Consistent / tested, both directions (NaN when nothing was tested).
@@ -153,6 +168,38 @@ pub struct PairCheck {
 }
 
 impl PairCheck {
+    /// A row for a pair whose geometry was not checked (a view is missing): ids, `bucket`,
+    /// `flags` and NaN everywhere else.
+    pub fn unchecked(dataset: &str, scene: &str, view_a: &str, view_b: &str, flags: u32) -> Self {
+        Self {
+            dataset: dataset.into(),
+            scene: scene.into(),
+            view_a: view_a.into(),
+            view_b: view_b.into(),
+            bucket: 0,
+            flags,
+            overlap_ab: f64::NAN,
+            overlap_ba: f64::NAN,
+            in_grid_ab: f64::NAN,
+            in_grid_ba: f64::NAN,
+            valid_corr: 0,
+            gcr_applies: false,
+            corr_overlap_ab: f64::NAN,
+            corr_overlap_ba: f64::NAN,
+            table_overlap_ab: f64::NAN,
+            table_overlap_ba: f64::NAN,
+            tested: 0,
+            depth_consistency: f64::NAN,
+            median_rel_depth_err: f64::NAN,
+            median_rel_depth_err_all: f64::NAN,
+            median_depth_a: f64::NAN,
+            median_depth_b: f64::NAN,
+            gt_rotation_deg: f64::NAN,
+            baseline: f64::NAN,
+            recovery: Recovery::skipped(),
+        }
+    }
+
     /// Whether `f` is set.
     pub fn has(&self, f: Flag) -> bool {
         self.flags & f.bit() != 0
@@ -290,29 +337,16 @@ pub fn check_pair(
         set(Flag::BadIntrinsics);
     }
     let (med_a, med_b) = (a.median_depth(), b.median_depth());
-    let mut out = PairCheck {
-        dataset: a.dataset.clone(),
-        scene: a.scene.clone(),
-        view_a: a.key.clone(),
-        view_b: b.key.clone(),
-        bucket,
-        flags: 0,
-        overlap_ab: f64::NAN,
-        overlap_ba: f64::NAN,
-        in_grid_ab: f64::NAN,
-        in_grid_ba: f64::NAN,
-        valid_corr: 0,
-        gcr_applies: false,
-        tested: 0,
-        depth_consistency: f64::NAN,
-        median_rel_depth_err: f64::NAN,
-        median_rel_depth_err_all: f64::NAN,
-        median_depth_a: med_a,
-        median_depth_b: med_b,
-        gt_rotation_deg,
-        baseline,
-        recovery: Recovery::skipped(),
-    };
+    let mut out = PairCheck::unchecked(&a.dataset, &a.scene, &a.key, &b.key, 0);
+    out.bucket = bucket;
+    out.median_depth_a = med_a;
+    out.median_depth_b = med_b;
+    out.gt_rotation_deg = gt_rotation_deg;
+    out.baseline = baseline;
+    if let Some(e) = table {
+        out.table_overlap_ab = e.overlap_ab;
+        out.table_overlap_ba = e.overlap_ba;
+    }
     if !a.has_depth || !b.has_depth || a.num_valid() == 0 || b.num_valid() == 0 {
         set(Flag::NoDepth);
         out.flags = flags;
@@ -345,13 +379,6 @@ pub fn check_pair(
     {
         set(Flag::InconsistentDepth);
     }
-    if let Some(e) = table {
-        let d1 = (e.overlap_ab - out.overlap_ab).abs();
-        let d2 = (e.overlap_ba - out.overlap_ba).abs();
-        if d1 > t.max_table_overlap_diff || d2 > t.max_table_overlap_diff {
-            set(Flag::TableMismatch);
-        }
-    }
     // Ground-truth correspondences exactly as the trainer forms them.
     let p1: Vec<f32> = a.points.iter().flatten().map(|&x| x as f32).collect();
     let p2: Vec<f32> = b.points.iter().flatten().map(|&x| x as f32).collect();
@@ -368,6 +395,23 @@ pub fn check_pair(
     )?;
     out.valid_corr = u32::try_from(corr.num_depth_ok()).unwrap_or(u32::MAX);
     out.gcr_applies = corr.num_depth_ok() > t.gcr_min;
+    let corr_ba = geloc_train::correspondences(
+        &g2,
+        &g1,
+        &inv,
+        &a.k,
+        &DepthTestConfig { rel_tol: t.rel_tol },
+    )?;
+    out.corr_overlap_ab = ratio(corr.num_depth_ok(), ab.valid);
+    out.corr_overlap_ba = ratio(corr_ba.num_depth_ok(), ba.valid);
+    if let Some(e) = table.filter(|e| e.overlap_ab.is_finite() && e.overlap_ba.is_finite()) {
+        // NaN recorded overlaps (imported pairs, not computed) are not compared.
+        let d1 = (e.overlap_ab - out.corr_overlap_ab).abs();
+        let d2 = (e.overlap_ba - out.corr_overlap_ba).abs();
+        if !(d1 <= t.max_table_overlap_diff && d2 <= t.max_table_overlap_diff) {
+            set(Flag::TableMismatch);
+        }
+    }
     let mut pts = Vec::new();
     let mut pix = Vec::new();
     for (i, &ok) in corr.depth_ok.iter().enumerate() {

@@ -54,6 +54,9 @@ pub struct Thresholds {
     /// `table_mismatch` when a pair table's recorded overlap differs from the computed one by
     /// more than this. Default 0.1.
     pub max_table_overlap_diff: f64,
+    /// Recorded overlaps are compared only when both delivered views show at least this
+    /// fraction of their stored image (a bucket crop changes the overlaps). Default 0.95.
+    pub min_table_coverage: f64,
 }
 
 impl Default for Thresholds {
@@ -74,6 +77,7 @@ impl Default for Thresholds {
             max_metric_depth: 500.0,
             max_principal_offset: 0.25,
             max_table_overlap_diff: 0.1,
+            min_table_coverage: 0.95,
         }
     }
 }
@@ -189,7 +193,7 @@ impl QaConfig {
         let t = &self.thresholds;
         let p = &self.perturbation;
         let g = &self.gates;
-        let checks: [(&str, f64, f64, f64); 22] = [
+        let checks: [(&str, f64, f64, f64); 23] = [
             ("thresholds.rel_tol", t.rel_tol, 0.0, 1.0),
             ("thresholds.edge_ratio", t.edge_ratio, 1.0, f64::MAX),
             ("thresholds.min_overlap", t.min_overlap, 0.0, 1.0),
@@ -203,6 +207,7 @@ impl QaConfig {
             ("thresholds.max_metric_depth", t.max_metric_depth, 0.0, f64::MAX),
             ("thresholds.max_principal_offset", t.max_principal_offset, 0.0, 0.5),
             ("thresholds.max_table_overlap_diff", t.max_table_overlap_diff, 0.0, 1.0),
+            ("thresholds.min_table_coverage", t.min_table_coverage, 0.0, 1.0),
             ("perturbation.pixel_noise", p.pixel_noise, 0.0, 1e4),
             ("perturbation.outlier_fraction", p.outlier_fraction, 0.0, 0.95),
             ("perturbation.prior_rot_deg", p.prior_rot_deg, 0.0, 180.0),

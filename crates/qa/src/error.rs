@@ -37,6 +37,14 @@ pub enum QaError {
         /// What went wrong.
         detail: String,
     },
+    /// A view store, ingest log, pair table or epoch plan could not be read.
+    #[error("{path}: {detail}")]
+    Input {
+        /// The file or directory.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
     /// An error from the geometry crate.
     #[error("geometry: {0}")]
     Geometry(#[from] geloc_corr3d2d::Corr3d2dError),

@@ -8,6 +8,9 @@
 //!   protocol (weighted RANSAC, paper and robust modes).
 //! * [`table`]: the checker's results as parquet (schema in `docs/QA.md`).
 //! * [`synthetic`]: checker inputs from `geloc-synth` scenes, and fault injection for tests.
+//! * [`shards`]: the checker over a training-shard set: pair lists, pair-table rows (and the
+//!   `table_mismatch` rules), consecutive views.
+//! * [`stats`]: view-store / ingest-log, pair-table and epoch-plan statistics for the report.
 //! * [`report`]: the offline HTML report with inline SVG plots, and its parquet tables.
 //!
 //! Conventions: poses are `world_from_cam` (OpenCV axes); the relative pose of a pair
@@ -21,6 +24,8 @@ pub mod error;
 pub mod inputs;
 pub mod recover;
 pub mod report;
+pub mod shards;
+pub mod stats;
 pub mod svg;
 pub mod synthetic;
 pub mod table;

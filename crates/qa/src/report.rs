@@ -15,69 +15,12 @@ use std::path::Path;
 use geloc_core::metrics::auc_5_10_20;
 
 use crate::check::{flag_fractions, Flag, PairCheck};
+use crate::stats::{dataset_stats, overlap_bin, overlap_labels, CountRow, DatasetStat};
 use crate::svg;
 use crate::tables::{Col, Table};
 use crate::{GridView, QaError};
 
-/// Per-scene view statistics.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SceneStat {
-    /// Dataset.
-    pub dataset: String,
-    /// Scene.
-    pub scene: String,
-    /// Views ingested.
-    pub views: u64,
-    /// Views skipped, by reason (sorted by reason).
-    pub skipped: Vec<(String, u64)>,
-    /// Fraction of valid grid points over the scene's views with depth.
-    pub depth_valid_frac: f64,
-    /// Smallest valid depth.
-    pub depth_min: f64,
-    /// Largest valid depth.
-    pub depth_max: f64,
-    /// Metric depth / translation.
-    pub metric: bool,
-}
-
-/// Per-scene statistics of `views` (grouped by dataset and scene, sorted).
-pub fn scene_stats(views: &[GridView]) -> Vec<SceneStat> {
-    let mut m: BTreeMap<(String, String), SceneStat> = BTreeMap::new();
-    let mut counts: BTreeMap<(String, String), (u64, u64)> = BTreeMap::new();
-    for v in views {
-        let key = (v.dataset.clone(), v.scene.clone());
-        let s = m.entry(key.clone()).or_insert_with(|| SceneStat {
-            dataset: v.dataset.clone(),
-            scene: v.scene.clone(),
-            views: 0,
-            skipped: Vec::new(),
-            depth_valid_frac: f64::NAN,
-            depth_min: f64::INFINITY,
-            depth_max: 0.0,
-            metric: v.metric,
-        });
-        s.views += 1;
-        let c = counts.entry(key).or_insert((0, 0));
-        c.0 += v.num_valid() as u64;
-        c.1 += v.valid.len() as u64;
-        for (p, _) in v.points.iter().zip(&v.valid).filter(|x| *x.1) {
-            s.depth_min = s.depth_min.min(p[2]);
-            s.depth_max = s.depth_max.max(p[2]);
-        }
-    }
-    for (k, s) in m.iter_mut() {
-        if let Some(&(valid, total)) = counts.get(k) {
-            if total > 0 {
-                s.depth_valid_frac = valid as f64 / total as f64;
-            }
-        }
-        if !s.depth_min.is_finite() {
-            s.depth_min = f64::NAN;
-            s.depth_max = f64::NAN;
-        }
-    }
-    m.into_values().collect()
-}
+pub use crate::stats::{scene_stats, SceneStat, OVERLAP_BINS};
 
 /// One pair of the worst-pairs gallery: the check, both RGB images and correspondence lines
 /// (pixel in a, pixel in b).
@@ -149,9 +92,6 @@ pub fn worst_pairs(checks: &[PairCheck], n: usize) -> Vec<usize> {
     idx
 }
 
-/// Overlap bins (lower edges) of the pairs-per-overlap table.
-pub const OVERLAP_BINS: [f64; 6] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9];
-
 fn jpeg_data_uri(w: usize, h: usize, rgb: &[u8]) -> Result<String, QaError> {
     let mut buf = Vec::new();
     let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, 80);
@@ -181,8 +121,14 @@ fn f(x: f64) -> String {
 pub struct ReportInput {
     /// Title.
     pub title: String,
-    /// Per-scene view statistics.
+    /// Per-scene view statistics (from view stores and ingest logs, or from the shards).
     pub scenes: Vec<SceneStat>,
+    /// Pair tables: pairs per dataset and overlap bin ([`crate::stats::table_counts`]).
+    pub table_overlap: Vec<CountRow>,
+    /// Pair tables: pairs per dataset and bucket.
+    pub table_buckets: Vec<CountRow>,
+    /// Epoch plan: draws per dataset and bucket ([`crate::stats::plan_counts`]).
+    pub plan_buckets: Vec<CountRow>,
     /// Checker rows.
     pub checks: Vec<PairCheck>,
     /// Worst-pairs gallery.
@@ -213,81 +159,67 @@ pub fn write_report(dir: &Path, input: &ReportInput) -> Result<String, QaError> 
          .pair{{margin:12px 0;padding:8px;border:1px solid #ddd}}\
          .imgs{{display:flex;gap:8px}} .imgs div{{position:relative}}\
          .imgs svg{{position:absolute;left:0;top:0}}</style></head><body><h1>{t}</h1>\
-         <p>{} pairs checked. Tables beside this file: scenes.parquet, overlap_bins.parquet, \
-         buckets.parquet, flags.parquet, error_hist.parquet, auc.parquet, worst.parquet, \
-         checks.parquet.</p>",
+         <p>{} pairs checked. Tables beside this file: datasets, scenes, skips, \
+         table_overlap_bins, table_buckets, plan_buckets, overlap_bins, buckets, flags, \
+         error_hist, auc, worst and checks (.parquet).</p>",
         checks.len(),
         t = input.title.replace('<', "&lt;"),
     );
 
-    // Scenes.
-    html.push_str(
-        "<h2>Views per dataset and scene</h2><table><tr><th class=l>dataset</th>\
-        <th class=l>scene</th><th>views</th><th class=l>skipped (reason: n)</th>\
-        <th>valid depth</th><th>depth min</th><th>depth max</th><th>metric</th></tr>",
-    );
-    let sc = &input.scenes;
-    for s in sc {
-        let skipped: Vec<String> = s.skipped.iter().map(|(r, n)| format!("{r}: {n}")).collect();
-        let skipped = if skipped.is_empty() { "none".to_owned() } else { skipped.join(", ") };
-        let _ =
-            write!(
-            html,
-            "<tr><td class=l>{}</td><td class=l>{}</td><td>{}</td><td class=l>{}</td><td>{}</td>\
-             <td>{}</td><td>{}</td><td>{}</td></tr>",
-            s.dataset, s.scene, s.views, skipped, f(s.depth_valid_frac), f(s.depth_min),
-            f(s.depth_max), if s.metric { "yes" } else { "no" }
-        );
-    }
-    html.push_str("</table>");
-    Table {
-        name: "scenes".into(),
-        columns: vec![
-            ("dataset".into(), Col::Str(sc.iter().map(|s| s.dataset.clone()).collect())),
-            ("scene".into(), Col::Str(sc.iter().map(|s| s.scene.clone()).collect())),
-            ("views".into(), Col::I64(sc.iter().map(|s| s.views as i64).collect())),
-            (
-                "skipped".into(),
-                Col::I64(sc.iter().map(|s| s.skipped.iter().map(|x| x.1 as i64).sum()).collect()),
-            ),
-            ("depth_valid_frac".into(), Col::F64(sc.iter().map(|s| s.depth_valid_frac).collect())),
-            ("depth_min".into(), Col::F64(sc.iter().map(|s| s.depth_min).collect())),
-            ("depth_max".into(), Col::F64(sc.iter().map(|s| s.depth_max).collect())),
-            ("metric".into(), Col::I64(sc.iter().map(|s| i64::from(s.metric)).collect())),
-        ],
-    }
-    .write(dir)?;
+    views_sections(&mut html, dir, &input.scenes)?;
+    count_section(
+        &mut html,
+        dir,
+        "Pair tables: pairs per overlap bin (min of both ways)",
+        "overlap",
+        "pairs",
+        "table_overlap_bins",
+        "bin",
+        &input.table_overlap,
+    )?;
+    count_section(
+        &mut html,
+        dir,
+        "Pair tables: pairs per bucket (a pair counts for each \
+        bucket it serves)",
+        "bucket",
+        "pairs",
+        "table_buckets",
+        "bucket",
+        &input.table_buckets,
+    )?;
+    count_section(
+        &mut html,
+        dir,
+        "Epoch plan: draws per bucket",
+        "bucket",
+        "draws",
+        "plan_buckets",
+        "bucket",
+        &input.plan_buckets,
+    )?;
 
     // Overlap bins and buckets.
     let mut bins = vec![0u64; OVERLAP_BINS.len()];
     for c in checks {
-        let o = c.overlap_ab.min(c.overlap_ba);
-        if o.is_finite() {
-            let i = OVERLAP_BINS.iter().rposition(|lo| o >= *lo).unwrap_or(0);
+        if let Some(i) = overlap_bin(c.overlap_ab.min(c.overlap_ba)) {
             bins[i] += 1;
         }
     }
-    let bin_labels: Vec<String> = OVERLAP_BINS
-        .iter()
-        .enumerate()
-        .map(|(i, lo)| match OVERLAP_BINS.get(i + 1) {
-            Some(hi) => format!("[{lo},{hi})"),
-            None => format!("[{lo},1]"),
-        })
-        .collect();
+    let bin_labels = overlap_labels();
     let mut buckets: BTreeMap<u32, u64> = BTreeMap::new();
     for c in checks {
         *buckets.entry(c.bucket).or_default() += 1;
     }
-    html.push_str("<h2>Pairs</h2><div class=plots>");
+    html.push_str("<h2>Checked pairs</h2><div class=plots>");
     html.push_str(&svg::bars(
-        "pairs per overlap bin (min of both ways)",
+        "checked pairs per overlap bin (min of both ways)",
         "overlap",
         &bin_labels.iter().cloned().zip(bins.iter().copied()).collect::<Vec<_>>(),
     ));
     let bucket_items: Vec<(String, u64)> =
         buckets.iter().rev().map(|(b, n)| (format!("512x{b}"), *n)).collect();
-    html.push_str(&svg::bars("pairs per bucket", "bucket", &bucket_items));
+    html.push_str(&svg::bars("checked pairs per bucket", "bucket", &bucket_items));
     html.push_str("</div>");
     Table {
         name: "overlap_bins".into(),
@@ -512,4 +444,188 @@ pub fn markdown_summary(checks: &[PairCheck]) -> Result<String, QaError> {
         let _ = writeln!(md, "| {m} | {:.4} | {:.4} | {:.4} |", a[0], a[1], a[2]);
     }
     Ok(md)
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// The views-per-dataset and views-per-scene tables (HTML and `datasets`, `scenes`, `skips`
+/// parquet).
+fn views_sections(html: &mut String, dir: &Path, sc: &[SceneStat]) -> Result<(), QaError> {
+    let ds = dataset_stats(sc);
+    html.push_str(
+        "<h2>Views per dataset</h2><table><tr><th class=l>dataset</th><th>scenes</th>\
+         <th>scenes skipped</th><th>views</th><th>frames skipped</th>\
+         <th class=l>skipped (reason: n)</th><th>views with depth</th><th>valid depth</th>\
+         <th>depth min</th><th>depth max</th><th>metric</th></tr>",
+    );
+    for d in &ds {
+        let t = &d.totals;
+        let _ = write!(
+            html,
+            "<tr><td class=l>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td class=l>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&t.dataset),
+            d.scenes,
+            d.scenes_skipped,
+            t.views,
+            t.skipped_total(),
+            esc(&t.skip_text()),
+            t.views_with_depth,
+            f(t.depth_valid_frac()),
+            f(t.depth_min),
+            f(t.depth_max),
+            if t.metric { "yes" } else { "no" }
+        );
+    }
+    html.push_str("</table>");
+    let tot = |g: &dyn Fn(&DatasetStat) -> i64| Col::I64(ds.iter().map(g).collect());
+    Table {
+        name: "datasets".into(),
+        columns: vec![
+            ("dataset".into(), Col::Str(ds.iter().map(|d| d.totals.dataset.clone()).collect())),
+            ("scenes".into(), tot(&|d| d.scenes as i64)),
+            ("scenes_skipped".into(), tot(&|d| d.scenes_skipped as i64)),
+            ("views".into(), tot(&|d| d.totals.views as i64)),
+            ("frames_skipped".into(), tot(&|d| d.totals.skipped_total() as i64)),
+            ("skip_reasons".into(), Col::Str(ds.iter().map(|d| d.totals.skip_text()).collect())),
+            ("views_with_depth".into(), tot(&|d| d.totals.views_with_depth as i64)),
+            (
+                "depth_valid_frac".into(),
+                Col::F64(ds.iter().map(|d| d.totals.depth_valid_frac()).collect()),
+            ),
+            ("depth_min".into(), Col::F64(ds.iter().map(|d| d.totals.depth_min).collect())),
+            ("depth_max".into(), Col::F64(ds.iter().map(|d| d.totals.depth_max).collect())),
+            ("metric".into(), tot(&|d| i64::from(d.totals.metric))),
+        ],
+    }
+    .write(dir)?;
+
+    html.push_str(
+        "<h2>Views per scene</h2><table><tr><th class=l>dataset</th>\
+        <th class=l>scene</th><th class=l>split</th><th>views</th>\
+        <th class=l>skipped (reason: n)</th><th>valid depth</th><th>depth min</th>\
+        <th>depth max</th><th>metric</th></tr>",
+    );
+    for s in sc {
+        let skipped = if s.scene_skipped {
+            format!("scene skipped; {}", s.skip_text())
+        } else {
+            s.skip_text()
+        };
+        let _ = write!(
+            html,
+            "<tr><td class=l>{}</td><td class=l>{}</td><td class=l>{}</td><td>{}</td>\
+             <td class=l>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&s.dataset),
+            esc(&s.scene),
+            esc(&s.split),
+            s.views,
+            esc(&skipped),
+            f(s.depth_valid_frac()),
+            f(s.depth_min),
+            f(s.depth_max),
+            if s.metric { "yes" } else { "no" }
+        );
+    }
+    html.push_str("</table>");
+    let per = |g: &dyn Fn(&SceneStat) -> i64| Col::I64(sc.iter().map(g).collect());
+    Table {
+        name: "scenes".into(),
+        columns: vec![
+            ("dataset".into(), Col::Str(sc.iter().map(|s| s.dataset.clone()).collect())),
+            ("scene".into(), Col::Str(sc.iter().map(|s| s.scene.clone()).collect())),
+            ("split".into(), Col::Str(sc.iter().map(|s| s.split.clone()).collect())),
+            ("views".into(), per(&|s| s.views as i64)),
+            ("skipped".into(), per(&|s| s.skipped_total() as i64)),
+            ("skip_reasons".into(), Col::Str(sc.iter().map(|s| s.skip_text()).collect())),
+            ("scene_skipped".into(), per(&|s| i64::from(s.scene_skipped))),
+            ("views_with_depth".into(), per(&|s| s.views_with_depth as i64)),
+            (
+                "depth_valid_frac".into(),
+                Col::F64(sc.iter().map(|s| s.depth_valid_frac()).collect()),
+            ),
+            ("depth_min".into(), Col::F64(sc.iter().map(|s| s.depth_min).collect())),
+            ("depth_max".into(), Col::F64(sc.iter().map(|s| s.depth_max).collect())),
+            ("metric".into(), per(&|s| i64::from(s.metric))),
+        ],
+    }
+    .write(dir)?;
+    let skips: Vec<(&SceneStat, &(String, u64))> =
+        sc.iter().flat_map(|s| s.skipped.iter().map(move |r| (s, r))).collect();
+    Table {
+        name: "skips".into(),
+        columns: vec![
+            ("dataset".into(), Col::Str(skips.iter().map(|x| x.0.dataset.clone()).collect())),
+            ("scene".into(), Col::Str(skips.iter().map(|x| x.0.scene.clone()).collect())),
+            ("reason".into(), Col::Str(skips.iter().map(|x| x.1 .0.clone()).collect())),
+            ("frames".into(), Col::I64(skips.iter().map(|x| x.1 .1 as i64).collect())),
+        ],
+    }
+    .write(dir)
+}
+
+/// A per-dataset count table (datasets x labels, with a total row), a bar plot of the totals,
+/// and the parquet table `<name>.parquet` (dataset, `<label_col>`, `<count_name>`; long form).
+/// Nothing in the HTML (an empty table) when `rows` is empty.
+#[allow(clippy::too_many_arguments)]
+fn count_section(
+    html: &mut String,
+    dir: &Path,
+    title: &str,
+    xlabel: &str,
+    count_name: &str,
+    name: &str,
+    label_col: &str,
+    rows: &[CountRow],
+) -> Result<(), QaError> {
+    Table {
+        name: name.into(),
+        columns: vec![
+            ("dataset".into(), Col::Str(rows.iter().map(|r| r.dataset.clone()).collect())),
+            (label_col.into(), Col::Str(rows.iter().map(|r| r.label.clone()).collect())),
+            (count_name.into(), Col::I64(rows.iter().map(|r| r.count as i64).collect())),
+        ],
+    }
+    .write(dir)?;
+    if rows.is_empty() {
+        return Ok(());
+    }
+    // Labels in first-seen order (the producers emit them in bin / bucket order).
+    let mut labels: Vec<&str> = Vec::new();
+    for r in rows {
+        if !labels.contains(&r.label.as_str()) {
+            labels.push(&r.label);
+        }
+    }
+    let mut by_ds: BTreeMap<&str, BTreeMap<&str, u64>> = BTreeMap::new();
+    for r in rows {
+        *by_ds.entry(&r.dataset).or_default().entry(&r.label).or_default() += r.count;
+    }
+    let _ = write!(html, "<h2>{}</h2><table><tr><th class=l>dataset</th>", esc(title));
+    for l in &labels {
+        let _ = write!(html, "<th>{}</th>", esc(l));
+    }
+    html.push_str("</tr>");
+    let mut totals = vec![0u64; labels.len()];
+    for (d, m) in &by_ds {
+        let _ = write!(html, "<tr><td class=l>{}</td>", esc(d));
+        for (i, l) in labels.iter().enumerate() {
+            let n = m.get(l).copied().unwrap_or(0);
+            totals[i] += n;
+            let _ = write!(html, "<td>{n}</td>");
+        }
+        html.push_str("</tr>");
+    }
+    html.push_str("<tr><th class=l>total</th>");
+    for n in &totals {
+        let _ = write!(html, "<th>{n}</th>");
+    }
+    html.push_str("</tr></table><div class=plots>");
+    let items: Vec<(String, u64)> =
+        labels.iter().map(|l| (*l).to_owned()).zip(totals.iter().copied()).collect();
+    html.push_str(&svg::bars(&format!("{count_name}, all datasets"), xlabel, &items));
+    html.push_str("</div>");
+    Ok(())
 }

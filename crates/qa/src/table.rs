@@ -1,5 +1,5 @@
 //! The checker's results as parquet (apache `parquet` crate, no arrow; the same library and
-//! features as the pair tables). Schema `geloc_check_v1`, one row per checked pair, in the
+//! features as the pair tables). Schema `geloc_check_v2`, one row per checked pair, in the
 //! order given (the CLI sorts by view keys); columns in [`SCHEMA`] and `docs/QA.md`.
 //! Written to `<path>.tmp` and renamed; zstd level 3; the same rows give the same bytes.
 
@@ -20,7 +20,7 @@ use crate::recover::Recovery;
 use crate::QaError;
 
 /// The parquet schema of a check table.
-pub const SCHEMA: &str = "message geloc_check_v1 {
+pub const SCHEMA: &str = "message geloc_check_v2 {
   REQUIRED BYTE_ARRAY dataset (UTF8);
   REQUIRED BYTE_ARRAY scene (UTF8);
   REQUIRED BYTE_ARRAY view_a (UTF8);
@@ -52,6 +52,10 @@ pub const SCHEMA: &str = "message geloc_check_v1 {
   REQUIRED DOUBLE robust_rot_err_deg;
   REQUIRED DOUBLE robust_trans_err_deg;
   REQUIRED INT32 robust_inliers;
+  REQUIRED DOUBLE corr_overlap_ab;
+  REQUIRED DOUBLE corr_overlap_ba;
+  REQUIRED DOUBLE table_overlap_ab;
+  REQUIRED DOUBLE table_overlap_ba;
 }";
 
 fn perr(path: &Path, e: impl std::fmt::Display) -> QaError {
@@ -147,7 +151,14 @@ pub fn write_checks(path: &Path, rows: &[PairCheck]) -> Result<(), QaError> {
                     None,
                     None,
                 ),
-                _ => c.typed::<Int32Type>().write_batch(&i(&|r| rec(r).robust_inliers), None, None),
+                30 => {
+                    c.typed::<Int32Type>().write_batch(&i(&|r| rec(r).robust_inliers), None, None)
+                }
+                31 => c.typed::<DoubleType>().write_batch(&d(&|r| r.corr_overlap_ab), None, None),
+                32 => c.typed::<DoubleType>().write_batch(&d(&|r| r.corr_overlap_ba), None, None),
+                33 => c.typed::<DoubleType>().write_batch(&d(&|r| r.table_overlap_ab), None, None),
+                34 => c.typed::<DoubleType>().write_batch(&d(&|r| r.table_overlap_ba), None, None),
+                _ => return Err(perr(path, format!("column {col} is not in the schema"))),
             };
             res.map_err(|e| perr(path, e))?;
             c.close().map_err(|e| perr(path, e))?;
@@ -165,7 +176,7 @@ pub fn read_checks(path: &Path) -> Result<Vec<PairCheck>, QaError> {
     let reader = SerializedFileReader::new(file).map_err(|e| perr(path, e))?;
     let expected = parse_message_type(SCHEMA).map_err(|e| perr(path, e))?;
     if reader.metadata().file_metadata().schema().get_fields() != expected.get_fields() {
-        return Err(perr(path, "schema differs from geloc_check_v1 (geloc_qa::table::SCHEMA)"));
+        return Err(perr(path, "schema differs from geloc_check_v2 (geloc_qa::table::SCHEMA)"));
     }
     let n = reader.metadata().file_metadata().num_rows();
     let mut rows = Vec::with_capacity(usize::try_from(n).unwrap_or(0).min(1 << 20));
@@ -192,6 +203,10 @@ pub fn read_checks(path: &Path) -> Result<Vec<PairCheck>, QaError> {
             in_grid_ba: d(10)?,
             valid_corr: u(11)?,
             gcr_applies: b(12)?,
+            corr_overlap_ab: d(31)?,
+            corr_overlap_ba: d(32)?,
+            table_overlap_ab: d(33)?,
+            table_overlap_ba: d(34)?,
             tested: u(13)?,
             depth_consistency: d(14)?,
             median_rel_depth_err: d(15)?,

@@ -131,27 +131,37 @@ fn depth_from_the_next_frame_is_inconsistent() {
 
 #[test]
 fn swapped_views_in_a_pair_table_are_flagged() {
-    let s = set(Fault::None);
+    // Walking forward makes the overlaps asymmetric (the later view sees a part of the
+    // earlier one: 0.2-0.45 one way, 0.55-0.8 the other), so a row whose views are swapped
+    // carries the wrong overlaps.
+    let s = synth_set("walk", "s0", Rig::Walk, 6, 256, 192, 7, true, Fault::None).unwrap();
     let cfg = QaConfig::default();
-    let clean = run(&s);
     let mut asymmetric = 0;
-    for ((i, j), row) in s.chain(1).into_iter().zip(&clean) {
-        // The table recorded (a, b) with its overlaps; the row lists the views swapped.
-        let table = TableEntry { overlap_ab: row.overlap_ab, overlap_ba: row.overlap_ba };
-        let swapped = check_pair(&s.views[j], &s.views[i], 192, Some(table), &cfg).unwrap();
-        let same = check_pair(&s.views[i], &s.views[j], 192, Some(table), &cfg).unwrap();
-        assert!(!same.has(Flag::TableMismatch));
-        let diff = (row.overlap_ab - row.overlap_ba).abs();
-        if diff > 2.0 * cfg.thresholds.max_table_overlap_diff {
-            asymmetric += 1;
-            assert!(
-                swapped.has(Flag::TableMismatch),
-                "{}",
-                summary(std::slice::from_ref(&swapped))
+    for step in 1..=2 {
+        for (i, j) in s.chain(step) {
+            let row = check_pair(&s.views[i], &s.views[j], 192, None, &cfg).unwrap();
+            // The table recorded (a, b) with the miner's overlaps; a second row lists the
+            // same pair with its views swapped but the overlaps kept.
+            let table =
+                TableEntry { overlap_ab: row.corr_overlap_ab, overlap_ba: row.corr_overlap_ba };
+            let same = check_pair(&s.views[i], &s.views[j], 192, Some(table), &cfg).unwrap();
+            let swapped = check_pair(&s.views[j], &s.views[i], 192, Some(table), &cfg).unwrap();
+            assert!(!same.has(Flag::TableMismatch), "{}", summary(std::slice::from_ref(&same)));
+            assert_eq!(same.flags, row.flags, "the table entry changed other flags");
+            let diff = (row.corr_overlap_ab - row.corr_overlap_ba).abs();
+            eprintln!(
+                "{i}->{j}: overlaps {:.3} / {:.3}, swapped flagged: {}",
+                row.corr_overlap_ab,
+                row.corr_overlap_ba,
+                swapped.has(Flag::TableMismatch)
             );
-        }
-        if diff <= cfg.thresholds.max_table_overlap_diff {
-            assert!(!swapped.has(Flag::TableMismatch));
+            if diff > cfg.thresholds.max_table_overlap_diff {
+                asymmetric += 1;
+                assert!(swapped.has(Flag::TableMismatch));
+                assert_eq!(swapped.table_overlap_ab, row.corr_overlap_ab);
+            } else {
+                assert!(!swapped.has(Flag::TableMismatch));
+            }
         }
     }
     eprintln!("asymmetric pairs: {asymmetric}");

@@ -34,8 +34,13 @@ fn build(dir: &Path) -> ReportInput {
             }
         })
         .collect();
-    let input =
-        ReportInput { title: "test report".into(), scenes: scene_stats(&s.views), checks, gallery };
+    let input = ReportInput {
+        title: "test report".into(),
+        scenes: scene_stats(&s.views),
+        checks,
+        gallery,
+        ..Default::default()
+    };
     write_report(dir, &input).unwrap();
     input
 }
