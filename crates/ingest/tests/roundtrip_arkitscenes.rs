@@ -4,16 +4,16 @@
 //! arkitscenes adapter -> upright views equal to the ground truth (K 1e-6 px, pose 1e-9,
 //! depth 0.5 mm), cross-frame consistency, bad input.
 
-mod part1_common;
+mod common;
 
 use std::path::Path;
 
+use common::{compare_scene as compare, cross_frame, read_scene, try_read_scene};
 use geloc_ingest::adapter::Adapter;
 use geloc_ingest::adapters::arkitscenes::ArkitScenes;
 use geloc_ingest::Limits;
 use geloc_layouts::layouts::arkitscenes::{fold, video_id};
 use geloc_layouts::LayoutSpec;
-use part1_common::{compare, cross_frame, read_scene, try_read_scene};
 
 fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: Some(128), height: Some(96), seed: 9 };

@@ -2,13 +2,13 @@
 //! BlendedMVS: synthetic scenes written in the native layout (geloc-layouts) and read back by
 //! the adapter equal the ground truth; bad input becomes skips or errors naming the file.
 
-mod part2_common;
+mod common;
 
+use common::*;
 use geloc_ingest::adapter::Registry;
 use geloc_ingest::adapters::blendedmvs::{is_validation, read_pair_txt};
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part2_common::*;
 
 fn write(root: &std::path::Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 11 };
@@ -30,6 +30,7 @@ fn round_trip_and_cross_frame_consistency() {
         // Camera 1 has DEPTH_MIN <= 0 and is still read.
         assert!(views.iter().any(|v| v.frame_id == "00000001"));
         compare(views, &ground_truth(dir.path(), name), &mut m);
+        assert_eq!(m.valid_mismatch, 0, "validity differs");
         let (med, n) = cross_frame(views);
         assert!(n > 100, "{n} cross-frame samples");
         cross.push(med);
@@ -48,9 +49,9 @@ fn round_trip_and_cross_frame_consistency() {
     eprintln!(
         "blendedmvs: {} views, max |K| err {:.2e} px, max pose err {:.2e}, depth max abs {:.2e} \
          rel {:.2e}, cross-frame median rel err (worst scene) {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs, m.depth_rel, worst_cross
+        m.frames, m.k_px, m.pose, m.depth_abs, m.depth_rel, worst_cross
     );
-    assert!(m.k < 1e-6 && m.pose < 1e-9, "{m:?}");
+    assert!(m.k_px < 1e-6 && m.pose < 1e-9, "{m:?}");
     assert_eq!(m.depth_abs, 0.0, "PFM f32 depth is exact");
     assert!(worst_cross < 1e-3, "cross-frame median {worst_cross}");
 }
@@ -214,9 +215,10 @@ fn dust3r_processed_layout() {
     assert!(skips.is_empty(), "{skips:?}");
     let mut m = Maxima::default();
     compare(&views, &gt, &mut m);
+    assert_eq!(m.valid_mismatch, 0, "validity differs");
     eprintln!(
         "blendedmvs (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs
+        m.frames, m.k_px, m.pose, m.depth_abs
     );
-    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
+    assert!(m.k_px < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
 }

@@ -3,16 +3,16 @@
 //! ground truth (K 1e-6 px, pose 1e-9, depth float16 relative 1e-3), cross-frame depth
 //! consistency, set lists, a Python (gzip + json) written annotation file, and bad input.
 
-mod part1_common;
+mod common;
 
 use std::io::Write;
 use std::path::Path;
 
+use common::{compare_scene as compare, cross_frame, read_scene, try_read_scene};
 use geloc_ingest::adapter::Adapter;
 use geloc_ingest::adapters::co3d::{read_set_lists, Co3d};
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part1_common::{compare, cross_frame, read_scene, try_read_scene};
 
 fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: Some(160), height: Some(120), seed: 3 };

@@ -3,13 +3,13 @@
 //! (geloc-layouts) and read back by the adapter equal the ground truth within half-float
 //! quantisation; non-finite poses are skipped and counted; bad input is reported.
 
-mod part2_common;
+mod common;
 
+use common::*;
 use geloc_ingest::adapter::Registry;
 use geloc_ingest::adapters::habitat::read_scene_list;
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part2_common::*;
 
 fn write(root: &std::path::Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 5 };
@@ -31,6 +31,7 @@ fn round_trip_and_cross_frame_consistency() {
         assert_eq!(views.len(), 10);
         assert_eq!(views[0].frame_id, "000000_1");
         compare(views, &ground_truth(dir.path(), name), &mut m);
+        assert_eq!(m.valid_mismatch, 0, "validity differs");
         let (med, n) = cross_frame(views);
         assert!(n > 100, "{n} samples");
         worst_cross = worst_cross.max(med);
@@ -44,9 +45,9 @@ fn round_trip_and_cross_frame_consistency() {
     eprintln!(
         "habitat: {} views, max |K| err {:.2e} px, max pose err {:.2e}, depth max abs {:.2e} m \
          rel {:.2e} (f16), cross-frame median rel err (worst scene) {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs, m.depth_rel, worst_cross
+        m.frames, m.k_px, m.pose, m.depth_abs, m.depth_rel, worst_cross
     );
-    assert!(m.k < 1e-6 && m.pose < 1e-9, "{m:?}");
+    assert!(m.k_px < 1e-6 && m.pose < 1e-9, "{m:?}");
     assert!(m.depth_rel <= 1.0 / 2048.0 + 1e-7, "half float: relative error <= 2^-11");
     assert!(worst_cross < 1e-3, "cross-frame median {worst_cross}");
 }

@@ -4,15 +4,15 @@
 //! 1e-9, depth exact f32), cross-frame consistency, h5py-written depth files, the mask-only
 //! heuristic and bad input.
 
-mod part1_common;
+mod common;
 
 use std::path::Path;
 
+use common::{compare_scene as compare, cross_frame, read_scene, try_read_scene};
 use geloc_ingest::adapter::Adapter;
 use geloc_ingest::adapters::megadepth::{is_mask_only, MegaDepth};
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part1_common::{compare, cross_frame, read_scene, try_read_scene};
 
 fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: Some(160), height: Some(120), seed: 5 };

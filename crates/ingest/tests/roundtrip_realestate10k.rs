@@ -4,14 +4,14 @@
 //! is delivered unless a user-supplied depth folder is given, and then it is flagged external
 //! and never metric.
 
-mod part2_common;
+mod common;
 
 use std::path::Path;
 
+use common::*;
 use geloc_ingest::adapter::{Adapter, DepthSource, Registry};
 use geloc_ingest::adapters::realestate10k::RealEstate10K;
 use geloc_layouts::LayoutSpec;
-use part2_common::*;
 
 fn write(root: &Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 8 };
@@ -50,12 +50,13 @@ fn round_trip_without_depth() {
         let mut gt = ground_truth(dir.path(), name);
         gt.iter_mut().for_each(|g| g.depth = None);
         compare(views, &gt, &mut m);
+        assert_eq!(m.valid_mismatch, 0, "validity differs");
     }
     eprintln!(
         "realestate10k: {} views, max |K| err {:.2e} px, max pose err {:.2e}, no depth",
-        m.views, m.k, m.pose
+        m.frames, m.k_px, m.pose
     );
-    assert!(m.k < 1e-6 && m.pose < 1e-9, "{m:?}");
+    assert!(m.k_px < 1e-6 && m.pose < 1e-9, "{m:?}");
 }
 
 #[test]
@@ -99,11 +100,12 @@ fn external_depth_folder() {
     let gt4: Vec<GtFrame> = gt.iter().take(4).cloned().collect();
     let mut m = Maxima::default();
     compare(&views, &gt4, &mut m);
+    assert_eq!(m.valid_mismatch, 0, "validity differs");
     let (med, n) = cross_frame(&views);
     eprintln!(
         "realestate10k + external depth: {} views, depth max abs {:.2e}, cross-frame median rel \
          err {:.2e} ({n} samples)",
-        m.views, m.depth_abs, med
+        m.frames, m.depth_abs, med
     );
     assert_eq!(m.depth_abs, 0.0, "f32 npy / EXR depth is exact");
     assert!(n > 100 && med < 1e-3, "{med}");

@@ -4,16 +4,16 @@
 //! after the -0.5 px COLMAP conversion, pose 1e-9, depth 0.5 mm, masks applied), cross-frame
 //! consistency, bad input.
 
-mod part1_common;
+mod common;
 
 use std::path::Path;
 
+use common::{compare_scene as compare, cross_frame, read_scene, try_read_scene};
 use geloc_ingest::adapter::Adapter;
 use geloc_ingest::adapters::scannetpp::ScannetPp;
 use geloc_ingest::Limits;
 use geloc_layouts::layouts::scannetpp::scene_id;
 use geloc_layouts::LayoutSpec;
-use part1_common::{compare, cross_frame, read_scene, try_read_scene};
 
 fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: Some(128), height: Some(96), seed: 11 };

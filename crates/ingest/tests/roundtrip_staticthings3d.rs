@@ -3,13 +3,13 @@
 //! read back by the adapter equal the ground truth (f32 `.float3` K, poses and depth); both
 //! passes, background masking, shared intrinsics and bad input.
 
-mod part2_common;
+mod common;
 
+use common::*;
 use geloc_ingest::adapter::{Adapter, Registry};
 use geloc_ingest::adapters::staticthings3d::{Pass, StaticThings3D};
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part2_common::*;
 
 fn write(root: &std::path::Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 3 };
@@ -36,7 +36,10 @@ fn round_trip_both_passes_and_cross_frame_consistency() {
         assert_eq!(views[0].intrinsics, views[1].intrinsics);
         let gt = ground_truth(dir.path(), name);
         compare(views, &gt, &mut m);
-        compare(fviews, &gt, &mut Maxima::default());
+        assert_eq!(m.valid_mismatch, 0, "validity differs");
+        let mut fm = Maxima::default();
+        compare(fviews, &gt, &mut fm);
+        assert_eq!(fm.valid_mismatch, 0, "validity differs");
         assert!(views.iter().zip(fviews).all(|(a, b)| a.rgb.bytes != b.rgb.bytes));
         assert!(fviews[0].source.to_string_lossy().contains("frames_finalpass"));
         // Scene content lies within DUSt3R's 200-unit foreground range.
@@ -51,9 +54,9 @@ fn round_trip_both_passes_and_cross_frame_consistency() {
     eprintln!(
         "staticthings3d: {} views, max |K| err {:.2e} px, max pose err {:.2e} (f32 .float3), \
          depth max abs {:.2e}, cross-frame median rel err (worst scene) {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs, worst_cross
+        m.frames, m.k_px, m.pose, m.depth_abs, worst_cross
     );
-    assert_eq!(m.k, 0.0, "K is the stored f32 values");
+    assert_eq!(m.k_px, 0.0, "K is the stored f32 values");
     assert!(m.pose < 1e-6, "pose within f32 rounding: {}", m.pose);
     assert_eq!(m.depth_abs, 0.0);
     assert!(worst_cross < 1e-3, "{worst_cross}");
@@ -224,11 +227,12 @@ fn dust3r_processed_layout() {
     assert!(skips.is_empty(), "{skips:?}");
     let mut m = Maxima::default();
     compare(&views, &gt, &mut m);
+    assert_eq!(m.valid_mismatch, 0, "validity differs");
     let (fin, _) = ingest_scene(&StaticThings3D::with_pass(Pass::Final), &root, sc).unwrap();
     assert!(fin[0].source.to_string_lossy().ends_with("0006_final.jpg"));
     eprintln!(
         "staticthings3d (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs
+        m.frames, m.k_px, m.pose, m.depth_abs
     );
-    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
+    assert!(m.k_px < 1e-9 && m.pose < 1e-9 && m.depth_abs == 0.0, "{m:?}");
 }

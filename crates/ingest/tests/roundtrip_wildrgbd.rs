@@ -3,13 +3,13 @@
 //! the adapter equal the ground truth (depth within the 1 mm PNG quantisation); masks as an
 //! option; DUSt3R's split; bad input.
 
-mod part2_common;
+mod common;
 
+use common::*;
 use geloc_ingest::adapter::Registry;
 use geloc_ingest::adapters::wildrgbd::{dust3r_split, WildRgbd};
 use geloc_ingest::Limits;
 use geloc_layouts::LayoutSpec;
-use part2_common::*;
 
 fn write(root: &std::path::Path, scenes: usize, frames: usize) {
     let spec = LayoutSpec { scenes, frames, width: None, height: None, seed: 21 };
@@ -30,6 +30,7 @@ fn round_trip_and_cross_frame_consistency() {
     for (name, views, skips) in &scenes {
         assert!(skips.is_empty(), "{skips:?}");
         compare(views, &ground_truth(dir.path(), name), &mut m);
+        assert_eq!(m.valid_mismatch, 0, "validity differs");
         let (med, n) = cross_frame(views);
         assert!(n > 100, "{n}");
         worst_cross = worst_cross.max(med);
@@ -39,9 +40,9 @@ fn round_trip_and_cross_frame_consistency() {
     eprintln!(
         "wildrgbd: {} views, max |K| err {:.2e} px, max pose err {:.2e}, depth max abs {:.2e} m \
          (mm PNG), cross-frame median rel err (worst scene) {:.2e}",
-        m.views, m.k, m.pose, m.depth_abs, worst_cross
+        m.frames, m.k_px, m.pose, m.depth_abs, worst_cross
     );
-    assert!(m.k < 1e-6 && m.pose < 1e-9, "{m:?}");
+    assert!(m.k_px < 1e-6 && m.pose < 1e-9, "{m:?}");
     assert!(m.depth_abs <= 0.0005 + 1e-6, "mm quantisation: {}", m.depth_abs);
     assert!(worst_cross < 2e-3, "{worst_cross}");
 }
@@ -186,9 +187,10 @@ fn dust3r_processed_layout() {
     assert!(skips.is_empty(), "{skips:?}");
     let mut m = Maxima::default();
     compare(&views, &gt, &mut m);
+    assert_eq!(m.valid_mismatch, 0, "validity differs");
     eprintln!(
         "wildrgbd (DUSt3R processed): {} views, max |K| err {:.2e}, pose {:.2e}, depth {:.2e} m",
-        m.views, m.k, m.pose, m.depth_abs
+        m.frames, m.k_px, m.pose, m.depth_abs
     );
-    assert!(m.k < 1e-9 && m.pose < 1e-9 && m.depth_abs <= 0.0005 + 1e-6, "{m:?}");
+    assert!(m.k_px < 1e-9 && m.pose < 1e-9 && m.depth_abs <= 0.0005 + 1e-6, "{m:?}");
 }

@@ -26,16 +26,15 @@ use std::path::{Path, PathBuf};
 
 use geloc_core::convert::rotate::ImageRotation;
 use geloc_core::convert::trajectory::{interpolate, world_from_cam, TrajPose};
-use geloc_core::{DepthMap, Intrinsics};
+use geloc_core::Intrinsics;
 
-use super::part1_util::{load_rgb, sorted_entries, sorted_subdirs, FrameFault};
-use crate::adapter::{
-    Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink,
+use super::common::{
+    depth_png16, entries, found_scenes, load_rgb, scene_ref, send_frames, subdirs, Fault,
 };
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::image_size::ImageEncoding;
 use crate::formats::pincam::read_pincam;
-use crate::formats::png16::read_png16;
 use crate::formats::traj::read_traj;
 use crate::limits::{read_text, Limits};
 
@@ -117,25 +116,18 @@ impl Adapter for ArkitScenes {
             if !fdir.is_dir() {
                 continue;
             }
-            for (vid, vdir) in sorted_subdirs(&fdir)? {
+            for (vid, vdir) in subdirs(&fdir)? {
                 if vdir.join("lowres_wide").is_dir() {
-                    scenes.push(SceneRef {
-                        dataset: NAME,
-                        name: format!("{fold}/{vid}"),
-                        root: root.to_path_buf(),
-                    });
+                    scenes.push(scene_ref(NAME, root, format!("{fold}/{vid}")));
                 }
             }
         }
-        if scenes.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "no {Training,Validation}/<video_id>/lowres_wide directories".into(),
-            });
-        }
-        scenes.sort();
-        Ok(scenes)
+        found_scenes(
+            NAME,
+            root,
+            scenes,
+            "no {Training,Validation}/<video_id>/lowres_wide directories",
+        )
     }
 
     fn read_scene(
@@ -164,7 +156,7 @@ impl Adapter for ArkitScenes {
         let rot = sky.get(&vid).map_or(ImageRotation::None, |s| rotation_for_sky(s));
         let prefix = format!("{vid}_");
         let mut frames: Vec<(f64, String, PathBuf)> = Vec::new();
-        for p in sorted_entries(&vdir.join("lowres_wide"))? {
+        for p in entries(&vdir.join("lowres_wide"))? {
             let Some(name) = p.file_name().and_then(|n| n.to_str()) else { continue };
             let Some(ts) = name.strip_prefix(&prefix).and_then(|s| s.strip_suffix(".png")) else {
                 continue;
@@ -175,15 +167,8 @@ impl Adapter for ArkitScenes {
         }
         frames.sort_by(|a, b| a.0.total_cmp(&b.0));
         let ctx = Ctx { scene, vdir: &vdir, vid: &vid, poses: &poses, traj: &traj_path, rot };
-        for (t, ts, img) in frames {
-            let item = match ctx.frame(t, &ts, &img, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.into_item(&scene.name, &ts),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = frames.into_iter().map(|(t, ts, img)| (ts, (t, img)));
+        send_frames(&scene.name, frames, sink, |ts, (t, img)| ctx.frame(t, ts, &img, limits));
         Ok(())
     }
 }
@@ -198,7 +183,7 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn frame(&self, t: f64, ts: &str, img: &Path, limits: &Limits) -> Result<RawView, FrameFault> {
+    fn frame(&self, t: f64, ts: &str, img: &Path, limits: &Limits) -> Result<RawView, Fault> {
         let (rgb, w, h) = load_rgb(img, limits)?;
         let idir = self.vdir.join("lowres_wide_intrinsics");
         let pincam = [t, t - 0.001, t + 0.001]
@@ -206,54 +191,37 @@ impl Ctx<'_> {
             .map(|c| idir.join(format!("{}_{c:.3}.pincam", self.vid)))
             .find(|p| p.is_file())
             .ok_or_else(|| {
-                FrameFault::new(
+                Fault::new(
                     &idir.join(format!("{}_{ts}.pincam", self.vid)),
                     "missing_intrinsics",
                     "no .pincam within +-0.001 s",
                 )
             })?;
         let pc = read_pincam(&pincam, limits)
-            .map_err(|e| FrameFault::new(&pincam, "invalid_intrinsics", e))?;
+            .map_err(|e| Fault::new(&pincam, "invalid_intrinsics", e))?;
         if (pc.width, pc.height) != (w, h) {
-            return Err(FrameFault::new(
+            return Err(Fault::new(
                 &pincam,
                 "size_mismatch",
                 format!("pincam is {}x{}, image is {w}x{h}", pc.width, pc.height),
             ));
         }
         let k = Intrinsics::new(pc.fx, pc.fy, pc.cx, pc.cy)
-            .map_err(|e| FrameFault::new(&pincam, "invalid_intrinsics", e))?;
-        let pose = interpolate(self.poses, t)
-            .map_err(|e| FrameFault::new(self.traj, "invalid_pose", e))?;
+            .map_err(|e| Fault::new(&pincam, "invalid_intrinsics", e))?;
+        let pose =
+            interpolate(self.poses, t).map_err(|e| Fault::new(self.traj, "invalid_pose", e))?;
         let dpath = self.vdir.join("lowres_depth").join(format!("{}_{ts}.png", self.vid));
-        let depth = if dpath.is_file() {
-            let g =
-                read_png16(&dpath, limits).map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?;
-            if (g.width, g.height) != (w, h) {
-                return Err(FrameFault::new(
-                    &dpath,
-                    "depth_size_mismatch",
-                    format!("depth is {}x{}, image is {w}x{h}", g.width, g.height),
-                ));
-            }
-            Some(
-                DepthMap::from_u16(w as usize, h as usize, &g.data, 1e-3)
-                    .map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?,
-            )
-        } else {
-            None
-        };
+        let depth =
+            if dpath.is_file() { Some(depth_png16(&dpath, (w, h), 1e-3, limits)?) } else { None };
         let (uw, uh) = (w as usize, h as usize);
         let (rgb, k, pose, depth, (nw, nh)) = if self.rot == ImageRotation::None {
             (rgb, k, pose, depth, (uw, uh))
         } else {
             let rgb = rotate_rgb(&rgb, uw, uh, self.rot, limits)
-                .map_err(|e| FrameFault::new(img, "bad_image", e))?;
+                .map_err(|e| Fault::new(img, "bad_image", e))?;
             let depth = match depth {
                 Some(d) => Some(
-                    self.rot
-                        .rotate_depth(&d)
-                        .map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?,
+                    self.rot.rotate_depth(&d).map_err(|e| Fault::new(&dpath, "bad_depth", e))?,
                 ),
                 None => None,
             };

@@ -27,12 +27,14 @@ use std::path::{Path, PathBuf};
 
 use geloc_core::convert::mvsnet::from_numbers;
 
-use super::part2_util::{depth_f32, entries, load_rgb, subdirs, Fault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    depth_f32, found_scenes, has_extension, load_rgb_complete, npz_f64s, open_npz, require_dir,
+    scene_ref, send_frames, stems_with_suffix, subdirs, Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::cam_txt::read_cam_txt;
 use crate::formats::exr::read_exr_depth;
-use crate::formats::npz::Npz;
 use crate::formats::pfm::read_pfm;
 use crate::limits::{read_text, Limits};
 
@@ -119,10 +121,7 @@ fn is_scene(dir: &Path) -> bool {
 
 /// A DUSt3R-processed scene: `{id}.npz` files directly in the directory.
 fn is_processed(dir: &Path) -> bool {
-    !dir.join("cams").exists()
-        && std::fs::read_dir(dir).is_ok_and(|mut it| {
-            it.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "npz")))
-        })
+    !dir.join("cams").exists() && has_extension(dir, "npz")
 }
 
 impl Adapter for BlendedMvs {
@@ -143,33 +142,20 @@ impl Adapter for BlendedMvs {
     }
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        let incompatible = |reason: &str| AdapterError::Incompatible {
-            dataset: NAME,
-            root: root.to_path_buf(),
-            reason: reason.to_owned(),
-        };
-        if !root.is_dir() {
-            return Err(incompatible("not a directory"));
-        }
+        require_dir(NAME, root)?;
         let mut scenes = Vec::new();
-        let mut push =
-            |name: String| scenes.push(SceneRef { dataset: NAME, name, root: root.to_path_buf() });
         for (name, dir) in subdirs(root)? {
             if is_scene(&dir) {
-                push(name);
+                scenes.push(scene_ref(NAME, root, name));
             } else {
                 for (sub, sdir) in subdirs(&dir)? {
                     if is_scene(&sdir) {
-                        push(format!("{name}/{sub}"));
+                        scenes.push(scene_ref(NAME, root, format!("{name}/{sub}")));
                     }
                 }
             }
         }
-        if scenes.is_empty() {
-            return Err(incompatible("no <PID>/{cams,blended_images} scene directories"));
-        }
-        scenes.sort();
-        Ok(scenes)
+        found_scenes(NAME, root, scenes, "no <PID>/{cams,blended_images} scene directories")
     }
 
     fn read_scene(
@@ -186,26 +172,15 @@ impl Adapter for BlendedMvs {
         if !cams.is_dir() {
             return Err(AdapterError::Missing { path: cams, what: "BlendedMVS cams folder" });
         }
-        let mut ids: Vec<String> = entries(&cams)?
-            .iter()
-            .filter_map(|p| p.file_name()?.to_str()?.strip_suffix("_cam.txt").map(str::to_owned))
-            .collect();
-        ids.sort();
+        let ids = stems_with_suffix(&cams, "_cam.txt")?;
         if ids.is_empty() {
             return Err(AdapterError::Missing {
                 path: cams.join("{id:08}_cam.txt"),
                 what: "BlendedMVS camera files",
             });
         }
-        for id in ids {
-            let item = match view(scene, &dir, &id, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = ids.into_iter().map(|id| (id, ()));
+        send_frames(&scene.name, frames, sink, |id, ()| view(scene, &dir, id, limits));
         Ok(())
     }
 }
@@ -216,41 +191,9 @@ fn read_processed(
     limits: &Limits,
     sink: &mut Sink<'_>,
 ) -> Result<(), AdapterError> {
-    let mut ids: Vec<String> = entries(dir)?
-        .iter()
-        .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(".npz").map(str::to_owned))
-        .collect();
-    ids.sort();
-    for id in ids {
-        let item = match processed_view(scene, dir, &id, limits) {
-            Ok(v) => SceneItem::View(Box::new(v)),
-            Err(f) => f.item(&scene.name, &id),
-        };
-        if sink(item).is_break() {
-            break;
-        }
-    }
+    let frames = stems_with_suffix(dir, ".npz")?.into_iter().map(|id| (id, ()));
+    send_frames(&scene.name, frames, sink, |id, ()| processed_view(scene, dir, id, limits));
     Ok(())
-}
-
-fn npz_f64(
-    z: &mut Npz<std::io::BufReader<std::fs::File>>,
-    key: &str,
-    n: usize,
-    path: &Path,
-) -> Result<Vec<f64>, Fault> {
-    let a = z.array(key).map_err(|e| Fault::new(path, "bad_camera", e))?;
-    let v = a
-        .to_f64()
-        .map_err(|e| Fault::new(path, "bad_camera", format!("{}: {key}: {e}", path.display())))?;
-    if v.len() != n {
-        return Err(Fault::new(
-            path,
-            "bad_camera",
-            format!("{}: {key} has {} values, expected {n}", path.display(), v.len()),
-        ));
-    }
-    Ok(v)
 }
 
 fn processed_view(
@@ -260,10 +203,10 @@ fn processed_view(
     limits: &Limits,
 ) -> Result<RawView, Fault> {
     let npz_path = dir.join(format!("{id}.npz"));
-    let mut z = Npz::open(&npz_path, limits).map_err(|e| Fault::new(&npz_path, "bad_camera", e))?;
-    let k = npz_f64(&mut z, "intrinsics", 9, &npz_path)?;
-    let r = npz_f64(&mut z, "R_cam2world", 9, &npz_path)?;
-    let t = npz_f64(&mut z, "t_cam2world", 3, &npz_path)?;
+    let mut z = open_npz(&npz_path, limits)?;
+    let k = npz_f64s::<9>(&mut z, "intrinsics", &npz_path)?;
+    let r = npz_f64s::<9>(&mut z, "R_cam2world", &npz_path)?;
+    let t = npz_f64s::<3>(&mut z, "t_cam2world", &npz_path)?;
     let bad = |e: geloc_core::CoreError| {
         Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
     };
@@ -276,7 +219,7 @@ fn processed_view(
     )
     .map_err(bad)?;
     let img_path = dir.join(format!("{id}.jpg"));
-    let (rgb, w, h) = load_rgb(&img_path, limits)?;
+    let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
     let depth_path = dir.join(format!("{id}.exr"));
     if !depth_path.is_file() {
         return Err(Fault::new(&depth_path, "missing_depth", "depth EXR not found"));
@@ -317,7 +260,7 @@ fn view(scene: &SceneRef, dir: &Path, id: &str, limits: &Limits) -> Result<RawVi
         Fault::new(&cam_path, "invalid_camera", format!("{}: {e}", cam_path.display()))
     })?;
     let img_path = dir.join(format!("blended_images/{id}.jpg"));
-    let (rgb, w, h) = load_rgb(&img_path, limits)?;
+    let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
     let depth_path: PathBuf = dir.join(format!("rendered_depth_maps/{id}.pfm"));
     if !depth_path.is_file() {
         return Err(Fault::new(&depth_path, "missing_depth", "depth map not found"));

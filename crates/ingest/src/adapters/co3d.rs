@@ -20,8 +20,11 @@ use geloc_core::convert::pytorch3d::{intrinsics_from_ndc, world_from_cam, NdcFor
 use geloc_core::DepthMap;
 use nalgebra::{Matrix3, Vector3};
 
-use super::part1_util::{load_rgb, read_mask_png, sorted_subdirs, FrameFault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    apply_mask, entries, found_scenes, load_rgb, require_dir, scene_ref, send_frames, subdirs,
+    Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::jgz::{read_frame_annotations, read_sequence_annotations, FrameAnnotation};
 use crate::formats::png16::read_png16;
@@ -47,7 +50,7 @@ pub fn read_set_lists(category_dir: &Path, limits: &Limits) -> Result<SetLists, 
     if !dir.is_dir() {
         return Ok(out);
     }
-    for p in super::part1_util::sorted_entries(&dir)? {
+    for p in entries(&dir)? {
         let Some(stem) = p.file_stem().and_then(|s| s.to_str()) else { continue };
         if p.extension().is_none_or(|e| e != "json") {
             continue;
@@ -94,15 +97,9 @@ impl Adapter for Co3d {
     }
 
     fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        if !root.is_dir() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "not a directory".into(),
-            });
-        }
+        require_dir(NAME, root)?;
         let mut scenes = Vec::new();
-        for (cat, dir) in sorted_subdirs(root)? {
+        for (cat, dir) in subdirs(root)? {
             let fa = dir.join(FRAME_ANNOTATIONS);
             if !fa.is_file() {
                 continue;
@@ -118,20 +115,9 @@ impl Adapter for Co3d {
             };
             seqs.sort();
             seqs.dedup();
-            scenes.extend(seqs.into_iter().map(|s| SceneRef {
-                dataset: NAME,
-                name: format!("{cat}/{s}"),
-                root: root.to_path_buf(),
-            }));
+            scenes.extend(seqs.into_iter().map(|s| scene_ref(NAME, root, format!("{cat}/{s}"))));
         }
-        if scenes.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: format!("no <category>/{FRAME_ANNOTATIONS}"),
-            });
-        }
-        Ok(scenes)
+        found_scenes(NAME, root, scenes, format!("no <category>/{FRAME_ANNOTATIONS}"))
     }
 
     fn read_scene(
@@ -153,16 +139,8 @@ impl Adapter for Co3d {
             .filter(|f| f.sequence_name == seq)
             .collect();
         frames.sort_by_key(|f| f.frame_number);
-        for fr in &frames {
-            let id = format!("{:06}", fr.frame_number);
-            let item = match frame_view(scene, &id, fr, &fa, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.into_item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let ids = frames.iter().map(|fr| (format!("{:06}", fr.frame_number), fr));
+        send_frames(&scene.name, ids, sink, |id, fr| frame_view(scene, id, fr, &fa, limits));
         Ok(())
     }
 }
@@ -173,29 +151,29 @@ fn frame_view(
     fr: &FrameAnnotation,
     annotations: &Path,
     limits: &Limits,
-) -> Result<RawView, FrameFault> {
+) -> Result<RawView, Fault> {
     let img_path = scene.root.join(&fr.image.path);
     let (rgb, w, h) = load_rgb(&img_path, limits)?;
     let [ah, aw] = fr.image.size;
     if (aw, ah) != (w, h) {
-        return Err(FrameFault::new(
+        return Err(Fault::new(
             &img_path,
             "size_mismatch",
             format!("image is {w}x{h}, annotation image.size says {aw}x{ah}"),
         ));
     }
-    let vp = fr.viewpoint.as_ref().ok_or_else(|| {
-        FrameFault::new(annotations, "missing_intrinsics", "frame has no viewpoint")
-    })?;
+    let vp = fr
+        .viewpoint
+        .as_ref()
+        .ok_or_else(|| Fault::new(annotations, "missing_intrinsics", "frame has no viewpoint"))?;
     let k = NdcFormat::parse(&vp.intrinsics_format)
         .and_then(|f| {
             intrinsics_from_ndc(f, vp.focal_length, vp.principal_point, w as usize, h as usize)
         })
-        .map_err(|e| FrameFault::new(annotations, "invalid_intrinsics", e))?;
+        .map_err(|e| Fault::new(annotations, "invalid_intrinsics", e))?;
     let r = Matrix3::from_fn(|i, j| vp.r[i][j]);
     let t = Vector3::new(vp.t[0], vp.t[1], vp.t[2]);
-    let pose =
-        world_from_cam(&r, &t).map_err(|e| FrameFault::new(annotations, "invalid_pose", e))?;
+    let pose = world_from_cam(&r, &t).map_err(|e| Fault::new(annotations, "invalid_pose", e))?;
     let depth = match &fr.depth {
         None => None,
         Some(d) => Some(read_depth(&scene.root, d, w, h, limits)?),
@@ -223,14 +201,14 @@ fn read_depth(
     w: u32,
     h: u32,
     limits: &Limits,
-) -> Result<DepthMap, FrameFault> {
+) -> Result<DepthMap, Fault> {
     let path: PathBuf = root.join(&d.path);
     if !path.is_file() {
-        return Err(FrameFault::new(&path, "missing_depth", "depth PNG not found"));
+        return Err(Fault::new(&path, "missing_depth", "depth PNG not found"));
     }
-    let png = read_png16(&path, limits).map_err(|e| FrameFault::new(&path, "bad_depth", e))?;
+    let png = read_png16(&path, limits).map_err(|e| Fault::new(&path, "bad_depth", e))?;
     if (png.width, png.height) != (w, h) {
-        return Err(FrameFault::new(
+        return Err(Fault::new(
             &path,
             "depth_size_mismatch",
             format!("depth is {}x{}, image is {w}x{h}", png.width, png.height),
@@ -238,23 +216,10 @@ fn read_depth(
     }
     let (mut depth, _sanitized) =
         DepthMap::from_f16_bits(w as usize, h as usize, &png.data, d.scale_adjustment)
-            .map_err(|e| FrameFault::new(&path, "bad_depth", e))?;
+            .map_err(|e| Fault::new(&path, "bad_depth", e))?;
     if let Some(mp) = &d.mask_path {
-        let mpath = root.join(mp);
-        let mask = read_mask_png(&mpath, limits)
-            .map_err(|e| FrameFault::new(&mpath, "bad_depth_mask", e))?;
-        if (mask.width, mask.height) != (w, h) {
-            return Err(FrameFault::new(
-                &mpath,
-                "depth_size_mismatch",
-                format!("depth mask is {}x{}, image is {w}x{h}", mask.width, mask.height),
-            ));
-        }
-        for (z, m) in depth.data_mut().iter_mut().zip(&mask.data) {
-            if *m == 0 {
-                *z = 0.0;
-            }
-        }
+        let keep = |m: u8| m != 0;
+        apply_mask(&mut depth, &root.join(mp), (w, h), "depth_size_mismatch", keep, limits)?;
     }
     Ok(depth)
 }

@@ -24,8 +24,11 @@ use geloc_core::convert::extrinsics::{world_from_cam, PoseDirection};
 use geloc_core::Intrinsics;
 use nalgebra::{Matrix3, Vector3};
 
-use super::part2_util::{depth_f32, entries, load_rgb, subdirs, Fault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    depth_f32, entries, found_scenes, load_rgb_complete, require_dir, scene_ref, send_frames,
+    stems_with_suffix, subdirs, Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::exr::read_exr_depth;
 use crate::limits::{read_text, Limits};
@@ -200,27 +203,11 @@ impl Adapter for Habitat {
     }
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        if !root.is_dir() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "not a directory".into(),
-            });
-        }
+        require_dir(NAME, root)?;
         let mut names = Vec::new();
         walk(root, "", 0, &mut names)?;
-        if names.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: format!("no directory with *{CAM_SUFFIX} files"),
-            });
-        }
-        names.sort();
-        Ok(names
-            .into_iter()
-            .map(|name| SceneRef { dataset: NAME, name, root: root.to_path_buf() })
-            .collect())
+        let scenes = names.into_iter().map(|name| scene_ref(NAME, root, name)).collect();
+        found_scenes(NAME, root, scenes, format!("no directory with *{CAM_SUFFIX} files"))
     }
 
     fn read_scene(
@@ -233,20 +220,8 @@ impl Adapter for Habitat {
         if !dir.is_dir() {
             return Err(AdapterError::Missing { path: dir, what: "Habitat scene directory" });
         }
-        let mut ids: Vec<String> = entries(&dir)?
-            .iter()
-            .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(CAM_SUFFIX).map(str::to_owned))
-            .collect();
-        ids.sort();
-        for id in ids {
-            let item = match view(scene, &dir, &id, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = stems_with_suffix(&dir, CAM_SUFFIX)?.into_iter().map(|id| (id, ()));
+        send_frames(&scene.name, frames, sink, |id, ()| view(scene, &dir, id, limits));
         Ok(())
     }
 }
@@ -270,7 +245,7 @@ fn view(scene: &SceneRef, dir: &Path, id: &str, limits: &Limits) -> Result<RawVi
     let pose = world_from_cam(PoseDirection::CamToWorld, &r, &Vector3::from(cam.t)).map_err(bad)?;
     let k = Intrinsics::from_matrix(&Matrix3::from_fn(|i, j| cam.k[i][j])).map_err(bad)?;
     let img_path = dir.join(format!("{id}.jpeg"));
-    let (rgb, w, h) = load_rgb(&img_path, limits)?;
+    let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
     if cam.size != [w, h] {
         return Err(Fault::new(
             &cam_path,

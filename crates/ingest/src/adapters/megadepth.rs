@@ -23,8 +23,8 @@ use std::path::{Path, PathBuf};
 use geloc_core::convert::colmap::{pinhole_intrinsics, world_from_cam};
 use geloc_core::DepthMap;
 
-use super::part1_util::{load_rgb, sorted_subdirs, FrameFault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{found_scenes, load_rgb, require_dir, scene_ref, send_frames, subdirs, Fault};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::formats::colmap::{read_model, Camera, Image};
 use crate::formats::hdf5::read_megadepth_depth;
 use crate::limits::Limits;
@@ -77,34 +77,16 @@ impl Adapter for MegaDepth {
     }
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        if !root.is_dir() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "not a directory".into(),
-            });
-        }
+        require_dir(NAME, root)?;
         let mut scenes = Vec::new();
-        for (scene, dir) in sorted_subdirs(root)? {
-            for (dense, ddir) in sorted_subdirs(&dir)? {
+        for (scene, dir) in subdirs(root)? {
+            for (dense, ddir) in subdirs(&dir)? {
                 if dense.starts_with("dense") && ddir.join("imgs").is_dir() {
-                    scenes.push(SceneRef {
-                        dataset: NAME,
-                        name: format!("{scene}/{dense}"),
-                        root: root.to_path_buf(),
-                    });
+                    scenes.push(scene_ref(NAME, root, format!("{scene}/{dense}")));
                 }
             }
         }
-        if scenes.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "no <scene>/dense<k>/imgs directories".into(),
-            });
-        }
-        scenes.sort();
-        Ok(scenes)
+        found_scenes(NAME, root, scenes, "no <scene>/dense<k>/imgs directories")
     }
 
     fn read_scene(
@@ -125,21 +107,13 @@ impl Adapter for MegaDepth {
         let mut images: Vec<&Image> = model.images.values().collect();
         images.sort_by(|a, b| a.name.cmp(&b.name));
         let ddir = scene.root.join(name).join(dense);
-        for im in images {
-            let stem = Path::new(&im.name)
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or(&im.name)
-                .to_owned();
-            let cam = model.cameras.get(&im.camera_id);
-            let item = match frame_view(scene, &ddir, &mdir, &stem, im, cam, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.into_item(&scene.name, &stem),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = images.into_iter().map(|im| {
+            let stem = Path::new(&im.name).file_stem().and_then(|s| s.to_str());
+            (stem.unwrap_or(&im.name).to_owned(), im)
+        });
+        send_frames(&scene.name, frames, sink, |stem, im| {
+            frame_view(scene, &ddir, &mdir, stem, im, model.cameras.get(&im.camera_id), limits)
+        });
         Ok(())
     }
 }
@@ -152,29 +126,29 @@ fn frame_view(
     im: &Image,
     cam: Option<&Camera>,
     limits: &Limits,
-) -> Result<RawView, FrameFault> {
+) -> Result<RawView, Fault> {
     let img_path = ddir.join("imgs").join(&im.name);
     let (rgb, w, h) = load_rgb(&img_path, limits)?;
     let cams_file = mdir.join("cameras.*");
     let cam = cam.ok_or_else(|| {
-        FrameFault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
+        Fault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
     })?;
     let mut k = pinhole_intrinsics(cam.model.name(), &cam.params)
-        .map_err(|e| FrameFault::new(&cams_file, "invalid_intrinsics", e))?;
+        .map_err(|e| Fault::new(&cams_file, "invalid_intrinsics", e))?;
     if (cam.width, cam.height) != (u64::from(w), u64::from(h)) {
         if cam.width == 0 || cam.height == 0 {
-            return Err(FrameFault::new(&cams_file, "invalid_intrinsics", "camera of size 0"));
+            return Err(Fault::new(&cams_file, "invalid_intrinsics", "camera of size 0"));
         }
         k = k.scaled(f64::from(w) / cam.width as f64, f64::from(h) / cam.height as f64);
     }
     let pose = world_from_cam(im.qvec, im.tvec)
-        .map_err(|e| FrameFault::new(&mdir.join("images.*"), "invalid_pose", e))?;
+        .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
     let dpath = ddir.join("depths").join(format!("{stem}.h5"));
     let depth = if dpath.is_file() {
-        let a = read_megadepth_depth(&dpath, limits)
-            .map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?;
+        let a =
+            read_megadepth_depth(&dpath, limits).map_err(|e| Fault::new(&dpath, "bad_depth", e))?;
         if (a.width, a.height) != (w as usize, h as usize) {
-            return Err(FrameFault::new(
+            return Err(Fault::new(
                 &dpath,
                 "depth_size_mismatch",
                 format!("depth is {}x{}, image is {w}x{h}", a.width, a.height),
@@ -185,7 +159,7 @@ fn frame_view(
             None
         } else {
             let (d, _) = DepthMap::from_f32(a.width, a.height, a.data)
-                .map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?;
+                .map_err(|e| Fault::new(&dpath, "bad_depth", e))?;
             Some(d)
         }
     } else {

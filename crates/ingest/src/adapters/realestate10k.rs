@@ -35,7 +35,7 @@
 //! (in general `<depth_root>/<scene id>/<frame id>.{npy,exr}`, also for the pairs layout).
 //!
 //! Such views carry that depth flagged [`DepthSource::External`], `has_depth = true`, and are
-//! never metric; a frame whose depth file is missing or unreadable is a [`Skip`] with reason
+//! never metric; a frame whose depth file is missing or unreadable is a [`Skip`](crate::adapter::Skip) with reason
 //! `missing_depth` / `bad_depth` (so a store never mixes views with and without depth). Intrinsics are de-normalised for the
 //! actual frame size and poses inverted from world-to-camera by `geloc_core::convert`
 //! (this file does no convention arithmetic). A frame without an image, or with an
@@ -50,10 +50,10 @@ use geloc_core::convert::extrinsics::world_from_cam_row_major_4x4;
 use geloc_core::Intrinsics;
 use nalgebra::Matrix3;
 
-use super::part2_util::{depth_f32, load_rgb, Fault, GROUND_TRUTH_DIR};
-use crate::adapter::{
-    Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
+use super::common::{
+    depth_f32, entries, found_scenes, load_rgb_complete, require_dir, scene_ref, send_frames, Fault,
 };
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneRef, Sink};
 use crate::error::Format;
 use crate::error::{ErrorKind, FormatError};
 use crate::formats::exr::read_exr_depth;
@@ -85,32 +85,6 @@ impl RealEstate10K {
 const NAME: &str = "realestate10k";
 const FRAME_EXTS: [&str; 3] = ["jpg", "jpeg", "png"];
 
-fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, AdapterError> {
-    let io = |source| AdapterError::Io { path: dir.to_path_buf(), source };
-    let mut v = Vec::new();
-    for e in std::fs::read_dir(dir).map_err(io)? {
-        v.push(e.map_err(io)?.path());
-    }
-    v.sort();
-    Ok(v)
-}
-
-fn skip(
-    scene: &str,
-    frame: &str,
-    path: PathBuf,
-    reason: &'static str,
-    detail: String,
-) -> SceneItem {
-    SceneItem::Skipped(Skip {
-        scene: scene.to_owned(),
-        frame_id: Some(frame.to_owned()),
-        path,
-        reason,
-        detail,
-    })
-}
-
 impl Adapter for RealEstate10K {
     fn name(&self) -> &'static str {
         NAME
@@ -129,16 +103,9 @@ impl Adapter for RealEstate10K {
     }
 
     fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        let incompatible = |reason: String| AdapterError::Incompatible {
-            dataset: NAME,
-            root: root.to_path_buf(),
-            reason,
-        };
-        if !root.is_dir() {
-            return Err(incompatible("not a directory".into()));
-        }
+        require_dir(NAME, root)?;
         let mut scenes = Vec::new();
-        for f in sorted_entries(root)? {
+        for f in entries(root)? {
             let Some(split) =
                 f.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(PAIRS_SUFFIX))
             else {
@@ -150,37 +117,24 @@ impl Adapter for RealEstate10K {
             parents.sort_unstable();
             parents.dedup();
             for parent in parents {
-                scenes.push(SceneRef {
-                    dataset: NAME,
-                    name: format!("{split}_pairs/{parent}"),
-                    root: root.to_path_buf(),
-                });
+                scenes.push(scene_ref(NAME, root, format!("{split}_pairs/{parent}")));
             }
         }
-        for split in sorted_entries(root)? {
+        for split in entries(root)? {
             let Some(split_name) = split.file_name().and_then(|s| s.to_str()) else { continue };
-            if !split.is_dir() || split_name == "frames" || split_name == GROUND_TRUTH_DIR {
+            if !split.is_dir() || split_name == "frames" {
                 continue;
             }
-            for f in sorted_entries(&split)? {
+            for f in entries(&split)? {
                 if f.extension().is_some_and(|e| e == "txt") && f.is_file() {
                     if let Some(clip) = f.file_stem().and_then(|s| s.to_str()) {
-                        scenes.push(SceneRef {
-                            dataset: NAME,
-                            name: format!("{split_name}/{clip}"),
-                            root: root.to_path_buf(),
-                        });
+                        scenes.push(scene_ref(NAME, root, format!("{split_name}/{clip}")));
                     }
                 }
             }
         }
-        if scenes.is_empty() {
-            return Err(incompatible(
-                "no <split>/<clip_id>.txt camera files nor {split}_metadata_pairs.npz".into(),
-            ));
-        }
-        scenes.sort();
-        Ok(scenes)
+        let reason = "no <split>/<clip_id>.txt camera files nor {split}_metadata_pairs.npz";
+        found_scenes(NAME, root, scenes, reason)
     }
 
     fn read_scene(
@@ -206,26 +160,21 @@ impl Adapter for RealEstate10K {
         let mut frames = cams.frames;
         frames.sort_by_key(|f| f.timestamp_us);
         let frame_dir = scene.root.join("frames").join(&scene.name);
-        for fr in frames {
-            let frame_id = fr.timestamp_us.to_string();
+        let frames = frames.into_iter().map(|fr| (fr.timestamp_us.to_string(), fr));
+        send_frames(&scene.name, frames, sink, |frame_id, fr| {
             let found = FRAME_EXTS
                 .iter()
                 .map(|e| frame_dir.join(format!("{frame_id}.{e}")))
                 .find(|p| p.is_file());
-            let item = match found {
-                None => skip(
-                    &scene.name,
-                    &frame_id,
-                    frame_dir.join(format!("{frame_id}.jpg")),
+            let Some(path) = found else {
+                return Err(Fault::new(
+                    &frame_dir.join(format!("{frame_id}.jpg")),
                     "missing_image",
-                    "no extracted frame at this timestamp".into(),
-                ),
-                Some(path) => self.view(scene, &frame_id, &fr, path, &cam_path, limits),
+                    "no extracted frame at this timestamp",
+                ));
             };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+            self.view(scene, frame_id, &fr, path, &cam_path, limits)
+        });
         Ok(())
     }
 }
@@ -317,16 +266,11 @@ impl RealEstate10K {
             })
             .collect();
         frames.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
-        for (id, rel, k, w) in frames {
+        let frames = frames.into_iter().map(|(id, rel, k, w)| (id, (rel, k, w)));
+        send_frames(&scene.name, frames, sink, |id, (rel, k, w)| {
             let img = scene.root.join("images").join(&rel);
-            let item = match self.pairs_view(scene, &id, &img, &k, &w, npz, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+            self.pairs_view(scene, id, &img, &k, &w, npz, limits)
+        });
         Ok(())
     }
 
@@ -348,13 +292,10 @@ impl RealEstate10K {
             .map_err(|e| bad("invalid_intrinsics", e))?;
         let pose = world_from_cam_row_major_4x4(PoseDirection::WorldToCam, w)
             .map_err(|e| bad("invalid_pose", e))?;
-        let (rgb, width, height) = load_rgb(img, limits)?;
+        let (rgb, width, height) = load_rgb_complete(img, limits)?;
         let depth = match &self.external_depth {
             None => None,
-            Some(root) => Some(
-                external_depth(root, &scene.name, id, (width, height), limits)
-                    .map_err(|(p, r, d)| Fault::new(&p, r, d))?,
-            ),
+            Some(root) => Some(external_depth(root, &scene.name, id, (width, height), limits)?),
         };
         let has_depth = depth.is_some();
         Ok(RawView {
@@ -382,56 +323,28 @@ impl RealEstate10K {
         path: PathBuf,
         cam_path: &Path,
         limits: &Limits,
-    ) -> SceneItem {
-        let bytes = match read_file(&path, Format::Image, limits) {
-            Ok(b) => b,
-            Err(e) => return skip(&scene.name, frame_id, path, "unreadable_image", e.to_string()),
-        };
-        let (encoding, width, height) = match image_dimensions(&bytes) {
-            Ok(d) => d,
-            Err(e) => return skip(&scene.name, frame_id, path, "bad_image", e.to_string()),
-        };
-        let k = match intrinsics([fr.fx, fr.fy, fr.cx, fr.cy], width as usize, height as usize) {
-            Ok(k) => k,
-            Err(e) => {
-                return skip(
-                    &scene.name,
-                    frame_id,
-                    cam_path.to_path_buf(),
-                    "invalid_intrinsics",
-                    e.to_string(),
-                )
-            }
-        };
+    ) -> Result<RawView, Fault> {
+        let bytes = read_file(&path, Format::Image, limits)
+            .map_err(|e| Fault::new(&path, "unreadable_image", e))?;
+        let (encoding, width, height) =
+            image_dimensions(&bytes).map_err(|e| Fault::new(&path, "bad_image", e))?;
+        let k = intrinsics([fr.fx, fr.fy, fr.cx, fr.cy], width as usize, height as usize)
+            .map_err(|e| Fault::new(cam_path, "invalid_intrinsics", e))?;
         let mut w2c = [0.0; 12];
         for (i, v) in fr.cam_from_world.iter().flatten().enumerate() {
             w2c[i] = *v;
         }
-        let pose = match world_from_cam_row_major_3x4(PoseDirection::WorldToCam, &w2c) {
-            Ok(p) => p,
-            Err(e) => {
-                return skip(
-                    &scene.name,
-                    frame_id,
-                    cam_path.to_path_buf(),
-                    "invalid_pose",
-                    e.to_string(),
-                )
-            }
-        };
+        let pose = world_from_cam_row_major_3x4(PoseDirection::WorldToCam, &w2c)
+            .map_err(|e| Fault::new(cam_path, "invalid_pose", e))?;
         let (depth, depth_source) = match &self.external_depth {
             None => (None, DepthSource::None),
             Some(root) => {
-                match external_depth(root, &scene.name, frame_id, (width, height), limits) {
-                    Ok(d) => (Some(d), DepthSource::External),
-                    Err((path, reason, detail)) => {
-                        return skip(&scene.name, frame_id, path, reason, detail)
-                    }
-                }
+                let d = external_depth(root, &scene.name, frame_id, (width, height), limits)?;
+                (Some(d), DepthSource::External)
             }
         };
         let has_depth = depth.is_some();
-        SceneItem::View(Box::new(RawView {
+        Ok(RawView {
             dataset: NAME,
             scene: scene.name.clone(),
             frame_id: frame_id.to_owned(),
@@ -445,11 +358,9 @@ impl RealEstate10K {
             metric: false,
             has_depth,
             source: path,
-        }))
+        })
     }
 }
-
-type DepthFault = (PathBuf, &'static str, String);
 
 /// Reads `<root>/<scene>/<frame>.{npy,exr}` as a depth map of the frame's size.
 fn external_depth(
@@ -458,17 +369,17 @@ fn external_depth(
     frame: &str,
     size: (u32, u32),
     limits: &Limits,
-) -> Result<geloc_core::DepthMap, DepthFault> {
+) -> Result<geloc_core::DepthMap, Fault> {
     let base = root.join(scene);
     let npy = base.join(format!("{frame}.npy"));
     let exr = base.join(format!("{frame}.exr"));
     let (path, dims, data) = if npy.is_file() {
-        let a = read_npy(&npy, limits).map_err(|e| (npy.clone(), "bad_depth", e.to_string()))?;
+        let a = read_npy(&npy, limits).map_err(|e| Fault::new(&npy, "bad_depth", e))?;
         let dims = match a.shape[..] {
             [h, w] | [h, w, 1] => (w, h),
             _ => {
-                return Err((
-                    npy.clone(),
+                return Err(Fault::new(
+                    &npy,
                     "bad_depth",
                     format!("{}: shape {:?}, expected [H, W]", npy.display(), a.shape),
                 ))
@@ -476,18 +387,17 @@ fn external_depth(
         };
         let data = a
             .to_f32()
-            .map_err(|e| (npy.clone(), "bad_depth", format!("{}: {e}", npy.display())))?;
+            .map_err(|e| Fault::new(&npy, "bad_depth", format!("{}: {e}", npy.display())))?;
         (npy, dims, data)
     } else if exr.is_file() {
-        let d =
-            read_exr_depth(&exr, limits).map_err(|e| (exr.clone(), "bad_depth", e.to_string()))?;
+        let d = read_exr_depth(&exr, limits).map_err(|e| Fault::new(&exr, "bad_depth", e))?;
         (exr, (d.width, d.height), d.data)
     } else {
-        return Err((
-            npy,
+        return Err(Fault::new(
+            &npy,
             "missing_depth",
-            "no external depth (.npy or .exr) for this frame".into(),
+            "no external depth (.npy or .exr) for this frame",
         ));
     };
-    depth_f32(&path, dims, size, data).map(|(d, _)| d).map_err(|f| (f.path, f.reason, f.detail))
+    depth_f32(&path, dims, size, data).map(|(d, _)| d)
 }

@@ -19,12 +19,12 @@
 use std::path::Path;
 
 use geloc_core::convert::colmap::{pinhole_intrinsics, world_from_cam};
-use geloc_core::DepthMap;
 
-use super::part1_util::{load_rgb, read_mask_png, sorted_subdirs, FrameFault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    apply_mask, depth_png16, found_scenes, load_rgb, scene_ref, send_frames, subdirs, Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::formats::colmap::{read_model, Camera, CameraModel, Image};
-use crate::formats::png16::read_png16;
 use crate::limits::Limits;
 
 /// The ScanNet++ (iPhone) adapter.
@@ -54,21 +54,13 @@ impl Adapter for ScannetPp {
         let data = root.join("data");
         let mut scenes = Vec::new();
         if data.is_dir() {
-            for (sid, dir) in sorted_subdirs(&data)? {
+            for (sid, dir) in subdirs(&data)? {
                 if dir.join("iphone").join("colmap").is_dir() {
-                    scenes.push(SceneRef { dataset: NAME, name: sid, root: root.to_path_buf() });
+                    scenes.push(scene_ref(NAME, root, sid));
                 }
             }
         }
-        if scenes.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: "no data/<scene_id>/iphone/colmap directories".into(),
-            });
-        }
-        scenes.sort();
-        Ok(scenes)
+        found_scenes(NAME, root, scenes, "no data/<scene_id>/iphone/colmap directories")
     }
 
     fn read_scene(
@@ -95,18 +87,14 @@ impl Adapter for ScannetPp {
             })
             .collect();
         images.sort_by(|a, b| a.0.cmp(&b.0));
-        for (name, im) in images {
-            let stem =
-                Path::new(&name).file_stem().and_then(|s| s.to_str()).unwrap_or(&name).to_owned();
+        let frames = images.into_iter().map(|(name, im)| {
+            let stem = Path::new(&name).file_stem().and_then(|s| s.to_str()).map(str::to_owned);
+            (stem.unwrap_or_else(|| name.clone()), (name, im))
+        });
+        send_frames(&scene.name, frames, sink, |stem, (name, im)| {
             let cam = model.cameras.get(&im.camera_id);
-            let item = match frame_view(scene, &idir, &mdir, &name, &stem, im, cam, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.into_item(&scene.name, &stem),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+            frame_view(scene, &idir, &mdir, &name, stem, im, cam, limits)
+        });
         Ok(())
     }
 }
@@ -121,17 +109,17 @@ fn frame_view(
     im: &Image,
     cam: Option<&Camera>,
     limits: &Limits,
-) -> Result<RawView, FrameFault> {
+) -> Result<RawView, Fault> {
     let img_path = idir.join("rgb").join(name);
     let (rgb, w, h) = load_rgb(&img_path, limits)?;
     let cams_file = mdir.join("cameras.*");
     let cam = cam.ok_or_else(|| {
-        FrameFault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
+        Fault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
     })?;
     let (model, params): (&str, &[f64]) = match (cam.model, cam.params.as_slice()) {
         (CameraModel::OpenCv, [_, _, _, _, dist @ ..]) => {
             if dist.iter().any(|d| *d != 0.0) {
-                return Err(FrameFault::new(
+                return Err(Fault::new(
                     &cams_file,
                     "distorted_camera",
                     format!("OPENCV distortion {dist:?}: undistortion is not implemented"),
@@ -142,47 +130,22 @@ fn frame_view(
         _ => (cam.model.name(), &cam.params),
     };
     let k = pinhole_intrinsics(model, params)
-        .map_err(|e| FrameFault::new(&cams_file, "invalid_intrinsics", e))?;
+        .map_err(|e| Fault::new(&cams_file, "invalid_intrinsics", e))?;
     if (cam.width, cam.height) != (u64::from(w), u64::from(h)) {
-        return Err(FrameFault::new(
+        return Err(Fault::new(
             &cams_file,
             "size_mismatch",
             format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
         ));
     }
     let pose = world_from_cam(im.qvec, im.tvec)
-        .map_err(|e| FrameFault::new(&mdir.join("images.*"), "invalid_pose", e))?;
+        .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
     let dpath = idir.join("depth").join(format!("{stem}.png"));
     let depth = if dpath.is_file() {
-        let g = read_png16(&dpath, limits).map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?;
-        if (g.width, g.height) != (w, h) {
-            return Err(FrameFault::new(
-                &dpath,
-                "depth_size_mismatch",
-                format!(
-                    "depth is {}x{}, image is {w}x{h} (resizing not implemented)",
-                    g.width, g.height
-                ),
-            ));
-        }
-        let mut d = DepthMap::from_u16(w as usize, h as usize, &g.data, 1e-3)
-            .map_err(|e| FrameFault::new(&dpath, "bad_depth", e))?;
+        let mut d = depth_png16(&dpath, (w, h), 1e-3, limits)?;
         let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
         if mpath.is_file() {
-            let m = read_mask_png(&mpath, limits)
-                .map_err(|e| FrameFault::new(&mpath, "bad_mask", e))?;
-            if (m.width, m.height) != (w, h) {
-                return Err(FrameFault::new(
-                    &mpath,
-                    "mask_size_mismatch",
-                    format!("mask is {}x{}, image is {w}x{h}", m.width, m.height),
-                ));
-            }
-            for (z, mv) in d.data_mut().iter_mut().zip(&m.data) {
-                if *mv < 255 {
-                    *z = 0.0;
-                }
-            }
+            apply_mask(&mut d, &mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits)?;
         }
         Some(d)
     } else {

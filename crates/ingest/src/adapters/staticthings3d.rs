@@ -29,8 +29,11 @@ use geloc_core::convert::extrinsics::{world_from_cam_row_major_4x4, PoseDirectio
 use geloc_core::Intrinsics;
 use nalgebra::Matrix3;
 
-use super::part2_util::{depth_f32, entries, load_rgb, subdirs, Fault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    depth_f32, found_scenes, has_extension, incompatible, load_rgb_complete, npz_f64s, open_npz,
+    scene_ref, send_frames, stems_with_suffix, subdirs, Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::formats::float3::read_float3;
 use crate::limits::Limits;
 
@@ -112,35 +115,15 @@ impl Adapter for StaticThings3D {
             }
         }
         if !frames.is_dir() || !root.join("poses").is_dir() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: format!("no {}/ and poses/ folders", self.pass.dir()),
-            });
+            return Err(incompatible(
+                NAME,
+                root,
+                format!("no {}/ and poses/ folders", self.pass.dir()),
+            ));
         }
-        let mut scenes = Vec::new();
-        for (split, sdir) in subdirs(&frames)? {
-            for (letter, ldir) in subdirs(&sdir)? {
-                for (seq, qdir) in subdirs(&ldir)? {
-                    if CAMERAS.iter().any(|c| qdir.join(c).is_dir()) {
-                        scenes.push(SceneRef {
-                            dataset: NAME,
-                            name: format!("{split}/{letter}/{seq}"),
-                            root: root.to_path_buf(),
-                        });
-                    }
-                }
-            }
-        }
-        if scenes.is_empty() {
-            return Err(AdapterError::Incompatible {
-                dataset: NAME,
-                root: root.to_path_buf(),
-                reason: format!("no {}/<split>/<A|B|C>/<seq>/{{left,right}}", self.pass.dir()),
-            });
-        }
-        scenes.sort();
-        Ok(scenes)
+        let scenes = scenes_under(root, &frames, |q| CAMERAS.iter().any(|c| q.join(c).is_dir()))?;
+        let reason = format!("no {}/<split>/<A|B|C>/<seq>/{{left,right}}", self.pass.dir());
+        found_scenes(NAME, root, scenes, reason)
     }
 
     fn read_scene(
@@ -161,39 +144,47 @@ impl Adapter for StaticThings3D {
         }
         // Frames are the pose files (an image missing for a pose is reported, not hidden).
         let pose_dir = scene.root.join("poses").join(&scene.name);
-        let mut frames: Vec<(String, &str)> = Vec::new();
-        for cam in CAMERAS {
-            let d = pose_dir.join(cam);
-            if !d.is_dir() {
-                continue;
-            }
-            for p in entries(&d)? {
-                if let Some(n) =
-                    p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".float3"))
-                {
-                    frames.push((n.to_owned(), cam));
-                }
-            }
-        }
-        frames.sort();
-        for (n, cam) in frames {
-            let id = format!("{n}_{cam}");
-            let item = match self.view(scene, &n, cam, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = camera_frames(&pose_dir, ".float3")?;
+        send_frames(&scene.name, frames, sink, |_, (n, cam)| self.view(scene, &n, cam, limits));
         Ok(())
     }
 }
 
-fn has_npz(dir: &Path) -> bool {
-    std::fs::read_dir(dir).is_ok_and(|mut it| {
-        it.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "npz")))
-    })
+/// A frame: id `{n}_{cam}` and `(n, cam)`.
+type CameraFrame = (String, (String, &'static str));
+
+/// The frames `({n}_{cam}, (n, cam))` of a scene: the files `<dir>/{left,right}/{n}<suffix>`,
+/// sorted by `(n, cam)`.
+fn camera_frames(dir: &Path, suffix: &str) -> Result<Vec<CameraFrame>, AdapterError> {
+    let mut frames: Vec<(String, &'static str)> = Vec::new();
+    for cam in CAMERAS {
+        let d = dir.join(cam);
+        if d.is_dir() {
+            frames.extend(stems_with_suffix(&d, suffix)?.into_iter().map(|n| (n, cam)));
+        }
+    }
+    frames.sort();
+    Ok(frames.into_iter().map(|(n, cam)| (format!("{n}_{cam}"), (n, cam))).collect())
+}
+
+/// Scenes `<split>/<letter>/<seq>` of the directories `<base>/<split>/<letter>/<seq>` that
+/// satisfy `is_scene`.
+fn scenes_under(
+    root: &Path,
+    base: &Path,
+    is_scene: impl Fn(&Path) -> bool,
+) -> Result<Vec<SceneRef>, AdapterError> {
+    let mut scenes = Vec::new();
+    for (split, sdir) in subdirs(base)? {
+        for (letter, ldir) in subdirs(&sdir)? {
+            for (seq, qdir) in subdirs(&ldir)? {
+                if is_scene(&qdir) {
+                    scenes.push(scene_ref(NAME, root, format!("{split}/{letter}/{seq}")));
+                }
+            }
+        }
+    }
+    Ok(scenes)
 }
 
 /// Scenes of a DUSt3R-processed root, `None` when it is not one.
@@ -201,20 +192,8 @@ fn processed_scenes(root: &Path) -> Result<Option<Vec<SceneRef>>, AdapterError> 
     if !root.is_dir() {
         return Ok(None);
     }
-    let mut scenes = Vec::new();
-    for (split, sdir) in subdirs(root)? {
-        for (letter, ldir) in subdirs(&sdir)? {
-            for (seq, qdir) in subdirs(&ldir)? {
-                if CAMERAS.iter().any(|c| has_npz(&qdir.join(c))) {
-                    scenes.push(SceneRef {
-                        dataset: NAME,
-                        name: format!("{split}/{letter}/{seq}"),
-                        root: root.to_path_buf(),
-                    });
-                }
-            }
-        }
-    }
+    let mut scenes =
+        scenes_under(root, root, |q| CAMERAS.iter().any(|c| has_extension(&q.join(c), "npz")))?;
     scenes.sort();
     Ok((!scenes.is_empty()).then_some(scenes))
 }
@@ -247,31 +226,10 @@ impl StaticThings3D {
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
         let dir = scene.root.join(&scene.name);
-        let mut frames: Vec<(String, &str)> = Vec::new();
-        for cam in CAMERAS {
-            let d = dir.join(cam);
-            if !d.is_dir() {
-                continue;
-            }
-            for p in entries(&d)? {
-                if let Some(n) =
-                    p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".npz"))
-                {
-                    frames.push((n.to_owned(), cam));
-                }
-            }
-        }
-        frames.sort();
-        for (n, cam) in frames {
-            let id = format!("{n}_{cam}");
-            let item = match self.processed_view(scene, &dir.join(cam), &n, cam, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = camera_frames(&dir, ".npz")?;
+        send_frames(&scene.name, frames, sink, |_, (n, cam)| {
+            self.processed_view(scene, &dir.join(cam), &n, cam, limits)
+        });
         Ok(())
     }
 
@@ -284,16 +242,9 @@ impl StaticThings3D {
         limits: &Limits,
     ) -> Result<RawView, Fault> {
         let npz_path = dir.join(format!("{n}.npz"));
-        let fault = |e: &dyn std::fmt::Display| Fault::new(&npz_path, "bad_camera", format!("{e}"));
-        let mut z = crate::formats::npz::Npz::open(&npz_path, limits).map_err(|e| fault(&e))?;
-        let kv = z.array("intrinsics").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
-        let pv = z.array("cam2world").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
-        let (Ok(kv), Ok(pv)) = (<[f64; 9]>::try_from(kv), <[f64; 16]>::try_from(pv)) else {
-            return Err(fault(&format!(
-                "{}: intrinsics must be 3x3 and cam2world 4x4",
-                npz_path.display()
-            )));
-        };
+        let mut z = open_npz(&npz_path, limits)?;
+        let kv = npz_f64s::<9>(&mut z, "intrinsics", &npz_path)?;
+        let pv = npz_f64s::<16>(&mut z, "cam2world", &npz_path)?;
         let bad = |e: geloc_core::CoreError| {
             Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
         };
@@ -304,7 +255,7 @@ impl StaticThings3D {
             Pass::Final => "final",
         };
         let img_path = dir.join(format!("{n}_{suffix}.jpg"));
-        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
         let depth_path = dir.join(format!("{n}.exr"));
         if !depth_path.is_file() {
             return Err(Fault::new(&depth_path, "missing_depth", "depth EXR not found"));
@@ -363,7 +314,7 @@ impl StaticThings3D {
             Fault::new(&pose_path, "invalid_pose", format!("{}: {e}", pose_path.display()))
         })?;
         let img_path = root.join(format!("{}/{s}/{cam}/{n}.png", self.pass.dir()));
-        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
         let depth_path = root.join(format!("depths/{s}/{cam}/{n}.float3"));
         if !depth_path.is_file() {
             return Err(Fault::new(&depth_path, "missing_depth", "depth file not found"));

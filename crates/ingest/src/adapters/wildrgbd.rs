@@ -25,14 +25,15 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use geloc_core::convert::extrinsics::{world_from_cam_row_major_4x4, PoseDirection};
-use geloc_core::{DepthMap, Intrinsics};
+use geloc_core::Intrinsics;
 use nalgebra::Matrix3;
 
-use super::part1_util::read_mask_png;
-use super::part2_util::{load_rgb, subdirs, Fault};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneItem, SceneRef, Sink};
+use super::common::{
+    apply_mask, depth_png16, found_scenes, load_rgb_complete, npz_f64s, open_npz, require_dir,
+    scene_ref, send_frames, stems_with_suffix, subdirs, Fault,
+};
+use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
-use crate::formats::png16::read_png16;
 use crate::limits::{read_text, Limits};
 
 const NAME: &str = "wildrgbd";
@@ -168,42 +169,23 @@ impl Adapter for WildRgbd {
     }
 
     fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
-        let incompatible = |reason: &str| AdapterError::Incompatible {
-            dataset: NAME,
-            root: root.to_path_buf(),
-            reason: reason.to_owned(),
-        };
-        if !root.is_dir() {
-            return Err(incompatible("not a directory"));
-        }
+        require_dir(NAME, root)?;
         let mut scenes = Vec::new();
         for (cat, cdir) in subdirs(root)? {
             let sdir = cdir.join("scenes");
             if !sdir.is_dir() {
                 for (seq, qdir) in subdirs(&cdir)? {
                     if qdir.join("metadata").is_dir() {
-                        scenes.push(SceneRef {
-                            dataset: NAME,
-                            name: format!("{cat}/{seq}"),
-                            root: root.to_path_buf(),
-                        });
+                        scenes.push(scene_ref(NAME, root, format!("{cat}/{seq}")));
                     }
                 }
                 continue;
             }
             for (scene, _) in subdirs(&sdir)? {
-                scenes.push(SceneRef {
-                    dataset: NAME,
-                    name: format!("{cat}/{scene}"),
-                    root: root.to_path_buf(),
-                });
+                scenes.push(scene_ref(NAME, root, format!("{cat}/{scene}")));
             }
         }
-        if scenes.is_empty() {
-            return Err(incompatible("no <category>/scenes/<scene> folders"));
-        }
-        scenes.sort();
-        Ok(scenes)
+        found_scenes(NAME, root, scenes, "no <category>/scenes/<scene> folders")
     }
 
     fn read_scene(
@@ -240,16 +222,10 @@ impl Adapter for WildRgbd {
             .map_err(|k| FormatError::new(&meta_path, Format::Json, k))?;
         let k = Intrinsics::from_matrix(&Matrix3::from_fn(|r, c| meta.k[r][c]))
             .map_err(|source| AdapterError::Core { path: meta_path.clone(), source })?;
-        for (id, m) in poses {
-            let stem = format!("{id:05}");
-            let item = match self.view(scene, &dir, &stem, &m, k, &meta, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &stem),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = poses.into_iter().map(|(id, m)| (format!("{id:05}"), m));
+        send_frames(&scene.name, frames, sink, |stem, m| {
+            self.view(scene, &dir, stem, &m, k, &meta, limits)
+        });
         Ok(())
     }
 }
@@ -262,20 +238,10 @@ impl WildRgbd {
         limits: &Limits,
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
-        let mut ids: Vec<String> = super::part2_util::entries(&dir.join("metadata"))?
-            .iter()
-            .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(".npz").map(str::to_owned))
-            .collect();
-        ids.sort();
-        for id in ids {
-            let item = match self.processed_view(scene, dir, &id, limits) {
-                Ok(v) => SceneItem::View(Box::new(v)),
-                Err(f) => f.item(&scene.name, &id),
-            };
-            if sink(item).is_break() {
-                break;
-            }
-        }
+        let frames = stems_with_suffix(&dir.join("metadata"), ".npz")?.into_iter().map(|i| (i, ()));
+        send_frames(&scene.name, frames, sink, |id, ()| {
+            self.processed_view(scene, dir, id, limits)
+        });
         Ok(())
     }
 
@@ -287,24 +253,16 @@ impl WildRgbd {
         limits: &Limits,
     ) -> Result<RawView, Fault> {
         let npz_path = dir.join(format!("metadata/{stem}.npz"));
-        let fault = |e: &dyn std::fmt::Display| Fault::new(&npz_path, "bad_camera", format!("{e}"));
-        let mut z = crate::formats::npz::Npz::open(&npz_path, limits).map_err(|e| fault(&e))?;
-        let kv =
-            z.array("camera_intrinsics").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
-        let pv = z.array("camera_pose").map_err(|e| fault(&e))?.to_f64().map_err(|e| fault(&e))?;
-        let (Ok(kv), Ok(pv)) = (<[f64; 9]>::try_from(kv), <[f64; 16]>::try_from(pv)) else {
-            return Err(fault(&format!(
-                "{}: camera_intrinsics must be 3x3 and camera_pose 4x4",
-                npz_path.display()
-            )));
-        };
+        let mut z = open_npz(&npz_path, limits)?;
+        let kv = npz_f64s::<9>(&mut z, "camera_intrinsics", &npz_path)?;
+        let pv = npz_f64s::<16>(&mut z, "camera_pose", &npz_path)?;
         let bad = |e: geloc_core::CoreError| {
             Fault::new(&npz_path, "invalid_camera", format!("{}: {e}", npz_path.display()))
         };
         let k = Intrinsics::from_matrix(&Matrix3::from_row_slice(&kv)).map_err(bad)?;
         let pose = world_from_cam_row_major_4x4(PoseDirection::CamToWorld, &pv).map_err(bad)?;
         let img_path = dir.join(format!("rgb/{stem}.jpg"));
-        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
         let meta = Metadata { k: [[0.0; 3]; 3], w, h };
         self.finish_view(scene, dir, stem, rgb, (w, h), k, pose, &meta, img_path, limits)
     }
@@ -329,7 +287,7 @@ impl WildRgbd {
             )
         })?;
         let img_path = dir.join(format!("rgb/{stem}.png"));
-        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let (rgb, w, h) = load_rgb_complete(&img_path, limits)?;
         self.finish_view(scene, dir, stem, rgb, (w, h), k, pose, meta, img_path, limits)
     }
 
@@ -364,42 +322,11 @@ impl WildRgbd {
         if !depth_path.is_file() {
             return Err(Fault::new(&depth_path, "missing_depth", "depth PNG not found"));
         }
-        let d =
-            read_png16(&depth_path, limits).map_err(|e| Fault::new(&depth_path, "bad_depth", e))?;
-        if (d.width, d.height) != (w, h) {
-            return Err(Fault::new(
-                &depth_path,
-                "depth_size_mismatch",
-                format!(
-                    "{}: depth is {}x{}, image is {w}x{h}",
-                    depth_path.display(),
-                    d.width,
-                    d.height
-                ),
-            ));
-        }
-        let mut depth =
-            DepthMap::from_u16(w as usize, h as usize, &d.data, 0.001).map_err(|e| {
-                Fault::new(&depth_path, "bad_depth", format!("{}: {e}", depth_path.display()))
-            })?;
+        let mut depth = depth_png16(&depth_path, (w, h), 0.001, limits)?;
         if self.mask_background {
             let mask_path = dir.join(format!("masks/{stem}.png"));
-            let mask = read_mask_png(&mask_path, limits).map_err(|e| {
-                let reason = if mask_path.is_file() { "bad_mask" } else { "missing_mask" };
-                Fault::new(&mask_path, reason, e)
-            })?;
-            if (mask.width, mask.height) != (w, h) {
-                return Err(Fault::new(
-                    &mask_path,
-                    "bad_mask",
-                    format!("{}: mask size differs from the image", mask_path.display()),
-                ));
-            }
-            for (v, &mv) in depth.data_mut().iter_mut().zip(&mask.data) {
-                if f64::from(mv) / 255.0 <= 0.1 {
-                    *v = 0.0;
-                }
-            }
+            let keep = |m: u8| f64::from(m) / 255.0 > 0.1;
+            apply_mask(&mut depth, &mask_path, (w, h), "bad_mask", keep, limits)?;
         }
         Ok(RawView {
             dataset: NAME,

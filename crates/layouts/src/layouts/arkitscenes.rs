@@ -31,7 +31,7 @@ use geloc_core::WorldFromCam;
 use geloc_synth::{Rig, Scene, SceneSpec};
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 
-use super::part1_util::{
+use super::common::{
     k4, m4, png_gray16, png_rgb, quat_from_rot, scene_seed, write, write_gt_depth, write_gt_scene,
     GtFrame, GtScene,
 };

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use geloc_synth::{Frame, Rig};
 
-use super::part2_util::{self, num, GroundTruth};
+use super::common::{self, num, GroundTruth};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The BlendedMVS writer.
@@ -122,35 +122,32 @@ impl Layout for BlendedMvs {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        let (w, h) = part2_util::size(spec, (192, 144))?;
+        let (w, h) = common::size(spec, (192, 144))?;
         let mut sum = WriteSummary::default();
         for k in 0..spec.scenes {
             let (_, frames) =
-                part2_util::render(Rig::Scattered, spec.frames, w, h, spec.seed, k, true)?;
+                common::render(Rig::Scattered, spec.frames, w, h, spec.seed, k, true)?;
             let id = pid(k);
             let dir = out.join(&id);
             let scale = model_scale(k);
-            let mut gt = GroundTruth::new(out, "blendedmvs", &id);
+            let mut gt = GroundTruth::new(out, "blendedmvs", &id, false, "f32");
             for (i, f) in frames.iter().enumerate() {
                 let name = format!("{i:08}");
                 let depth: Vec<f32> =
                     f.depth.data().iter().map(|&d| (f64::from(d) * scale) as f32).collect();
-                let jpg = part2_util::jpeg_rgb(w, h, &f.rgb, 95)?;
-                part2_util::write_file(&dir.join(format!("blended_images/{name}.jpg")), &jpg)?;
+                let jpg = common::jpeg_rgb(w, h, &f.rgb, 95)?;
+                common::write(&dir.join(format!("blended_images/{name}.jpg")), &jpg)?;
                 let mut masked = f.rgb.clone();
                 for (p, &d) in depth.iter().enumerate() {
                     if d <= 0.0 {
                         masked[3 * p..3 * p + 3].fill(0);
                     }
                 }
-                let mjpg = part2_util::jpeg_rgb(w, h, &masked, 95)?;
-                part2_util::write_file(
-                    &dir.join(format!("blended_images/{name}_masked.jpg")),
-                    &mjpg,
-                )?;
+                let mjpg = common::jpeg_rgb(w, h, &masked, 95)?;
+                common::write(&dir.join(format!("blended_images/{name}_masked.jpg")), &mjpg)?;
                 let cam = cam_txt(f, scale, &depth, i == 1);
-                part2_util::write_file(&dir.join(format!("cams/{name}_cam.txt")), cam.as_bytes())?;
-                part2_util::write_file(
+                common::write(&dir.join(format!("cams/{name}_cam.txt")), cam.as_bytes())?;
+                common::write(
                     &dir.join(format!("rendered_depth_maps/{name}.pfm")),
                     &pfm(w, h, &depth, k % 2 == 0),
                 )?;
@@ -159,10 +156,10 @@ impl Layout for BlendedMvs {
                 let t = f.world_from_cam.translation() * scale;
                 scaled.world_from_cam = geloc_core::WorldFromCam::from_rt(&r, &t)
                     .map_err(|e| LayoutError::InvalidSpec(e.to_string()))?;
-                gt.add(&name, &scaled, false, Some(&depth))?;
+                gt.add(&name, &scaled, Some(&depth))?;
                 sum.files += 4;
             }
-            part2_util::write_file(&dir.join("cams/pair.txt"), pair_txt(&frames).as_bytes())?;
+            common::write(&dir.join("cams/pair.txt"), pair_txt(&frames).as_bytes())?;
             sum.files += 1 + gt.finish()?;
             sum.scenes += 1;
             sum.frames += frames.len();

@@ -29,7 +29,7 @@ use std::path::Path;
 use geloc_synth::{Rig, Scene, SceneSpec};
 use serde_json::json;
 
-use super::part1_util::{
+use super::common::{
     cam_from_world_rt, jpeg_rgb, k4, m4, png_gray16, png_gray8, scene_seed, write, write_gt_depth,
     write_gt_scene, GtFrame, GtScene,
 };

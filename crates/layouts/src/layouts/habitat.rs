@@ -20,7 +20,7 @@ use std::path::Path;
 
 use geloc_synth::{Frame, Rig};
 
-use super::part2_util::{self, num, GroundTruth};
+use super::common::{self, num, GroundTruth};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The Habitat writer.
@@ -64,38 +64,38 @@ impl Layout for Habitat {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        let (w, h) = part2_util::size(spec, (128, 128))?;
+        let (w, h) = common::size(spec, (128, 128))?;
         let batches = spec.frames.div_ceil(5);
         let mut sum = WriteSummary::default();
         let mut all = String::new();
         for k in 0..spec.scenes {
             let (_, frames) =
-                part2_util::render(Rig::Scattered, batches * 5, w, h, spec.seed, k, false)?;
+                common::render(Rig::Scattered, batches * 5, w, h, spec.seed, k, false)?;
             let rel = scene_dir(k);
             let dir = out.join(&rel);
-            let mut gt = GroundTruth::new(out, "habitat", &rel);
+            let mut gt = GroundTruth::new(out, "habitat", &rel, true, "f16");
             for (i, f) in frames.iter().enumerate() {
                 let (batch, view) = (i / 5, i % 5 + 1);
                 if view == 1 {
                     let _ = writeln!(all, "{rel}/{batch:06}");
                 }
                 let id = format!("{batch:06}_{view}");
-                let jpg = part2_util::jpeg_rgb(w, h, &f.rgb, 95)?;
-                part2_util::write_file(&dir.join(format!("{id}.jpeg")), &jpg)?;
-                let exr = part2_util::exr_grey(w, h, f.depth.data(), true)?;
-                part2_util::write_file(&dir.join(format!("{id}_depth.exr")), &exr)?;
-                part2_util::write_file(
+                let jpg = common::jpeg_rgb(w, h, &f.rgb, 95)?;
+                common::write(&dir.join(format!("{id}.jpeg")), &jpg)?;
+                let exr = common::exr_grey(w, h, f.depth.data(), true)?;
+                common::write(&dir.join(format!("{id}_depth.exr")), &exr)?;
+                common::write(
                     &dir.join(format!("{id}_camera_params.json")),
                     camera_json(f).as_bytes(),
                 )?;
-                gt.add(&id, f, true, Some(f.depth.data()))?;
+                gt.add(&id, f, Some(f.depth.data()))?;
                 sum.files += 3;
             }
             sum.files += gt.finish()?;
             sum.scenes += 1;
             sum.frames += frames.len();
         }
-        part2_util::write_file(&out.join("Habitat_all_scenes.txt"), all.as_bytes())?;
+        common::write(&out.join("Habitat_all_scenes.txt"), all.as_bytes())?;
         sum.files += 1;
         Ok(sum)
     }

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use geloc_synth::{Rig, Scene, SceneSpec};
 
-use super::part1_util::{
+use super::common::{
     cam_from_world_rt, jpeg_rgb, k4, quat_from_rot, scene_seed, write, write_gt_depth,
     write_gt_scene, GtFrame, GtScene,
 };
@@ -193,7 +193,7 @@ impl Layout for MegaDepth {
                     Some(write_gt_depth(out, &scene_id, i, &sfm_depth)?)
                 };
                 // Ground-truth pose in SfM units: camera centre scaled by s.
-                let mut m = super::part1_util::m4(&f.world_from_cam);
+                let mut m = super::common::m4(&f.world_from_cam);
                 for row in m.iter_mut().take(3) {
                     row[3] *= s;
                 }

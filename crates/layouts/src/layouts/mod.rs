@@ -4,10 +4,9 @@
 pub mod arkitscenes;
 pub mod blendedmvs;
 pub mod co3d;
+pub(crate) mod common;
 pub mod habitat;
 pub mod megadepth;
-pub(crate) mod part1_util;
-pub(crate) mod part2_util;
 pub mod realestate10k;
 pub mod scannetpp;
 pub mod staticthings3d;

@@ -19,7 +19,7 @@ use std::path::Path;
 
 use geloc_synth::Rig;
 
-use super::part2_util::{self, num, GroundTruth};
+use super::common::{self, num, GroundTruth};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The RealEstate10K writer.
@@ -47,15 +47,14 @@ impl Layout for RealEstate10K {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        let (w, h) = part2_util::size(spec, (192, 108))?;
+        let (w, h) = common::size(spec, (192, 108))?;
         let mut sum = WriteSummary::default();
         for k in 0..spec.scenes {
-            let (_, frames) =
-                part2_util::render(Rig::Walk, spec.frames, w, h, spec.seed, k, false)?;
+            let (_, frames) = common::render(Rig::Walk, spec.frames, w, h, spec.seed, k, false)?;
             let (split, id) = clip(k);
             let scene = format!("{split}/{id}");
             let mut txt = format!("https://www.youtube.com/watch?v=synthetic{k:04}\n");
-            let mut gt = GroundTruth::new(out, "realestate10k", &scene);
+            let mut gt = GroundTruth::new(out, "realestate10k", &scene, false, "none");
             for (i, f) in frames.iter().enumerate() {
                 let ts = timestamp_us(i);
                 let kk = f.intrinsics;
@@ -82,12 +81,12 @@ impl Layout for RealEstate10K {
                     );
                 }
                 txt.push('\n');
-                let jpg = part2_util::jpeg_rgb(w, h, &f.rgb, 90)?;
-                part2_util::write_file(&out.join(format!("frames/{scene}/{ts}.jpg")), &jpg)?;
-                gt.add(&ts.to_string(), f, false, Some(f.depth.data()))?;
+                let jpg = common::jpeg_rgb(w, h, &f.rgb, 90)?;
+                common::write(&out.join(format!("frames/{scene}/{ts}.jpg")), &jpg)?;
+                gt.add(&ts.to_string(), f, Some(f.depth.data()))?;
                 sum.files += 1;
             }
-            part2_util::write_file(&out.join(format!("{scene}.txt")), txt.as_bytes())?;
+            common::write(&out.join(format!("{scene}.txt")), txt.as_bytes())?;
             sum.files += 1 + gt.finish()?;
             sum.scenes += 1;
             sum.frames += frames.len();

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use geloc_synth::{Frame, Rig};
 
-use super::part2_util::{self, GroundTruth};
+use super::common::{self, GroundTruth};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The StaticThings3D writer.
@@ -73,22 +73,22 @@ impl Layout for StaticThings3D {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        let (w, h) = part2_util::size(spec, (192, 108))?;
+        let (w, h) = common::size(spec, (192, 108))?;
         let frames = spec.frames + spec.frames % 2;
         let mut sum = WriteSummary::default();
         for k in 0..spec.scenes {
-            let (_, rendered) = part2_util::render(Rig::Stereo, frames, w, h, spec.seed, k, false)?;
+            let (_, rendered) = common::render(Rig::Stereo, frames, w, h, spec.seed, k, false)?;
             let id = scene_id(k);
             let scale = 1.5 + 0.5 * k as f64;
-            let mut gt = GroundTruth::new(out, "staticthings3d", &id);
+            let mut gt = GroundTruth::new(out, "staticthings3d", &id, false, "f32");
             for f in &rendered {
                 let n = format!("{:04}", 6 + f.group);
                 let cam = f.camera;
                 let leaf = format!("{id}/{cam}/{n}");
-                let png = part2_util::png_rgb(w, h, &f.rgb)?;
-                part2_util::write_file(&out.join(format!("frames_cleanpass/{leaf}.png")), &png)?;
-                let fin = part2_util::png_rgb(w, h, &final_pass(f))?;
-                part2_util::write_file(&out.join(format!("frames_finalpass/{leaf}.png")), &fin)?;
+                let png = common::png_rgb(w, h, &f.rgb)?;
+                common::write(&out.join(format!("frames_cleanpass/{leaf}.png")), &png)?;
+                let fin = common::png_rgb(w, h, &final_pass(f))?;
+                common::write(&out.join(format!("frames_finalpass/{leaf}.png")), &fin)?;
                 let depth: Vec<f32> = f
                     .depth
                     .data()
@@ -97,7 +97,7 @@ impl Layout for StaticThings3D {
                         |&d| if d > 0.0 { (f64::from(d) * scale) as f32 } else { BACKGROUND_DEPTH },
                     )
                     .collect();
-                part2_util::write_file(
+                common::write(
                     &out.join(format!("depths/{leaf}.float3")),
                     &float3(&[h, w], &depth),
                 )?;
@@ -114,10 +114,7 @@ impl Layout for StaticThings3D {
                     e[4 * i + 3] = tc[i] as f32;
                 }
                 e[15] = 1.0;
-                part2_util::write_file(
-                    &out.join(format!("poses/{leaf}.float3")),
-                    &float3(&[4, 4], &e),
-                )?;
+                common::write(&out.join(format!("poses/{leaf}.float3")), &float3(&[4, 4], &e))?;
                 let kk = f.intrinsics;
                 let kf = [
                     kk.fx as f32,
@@ -131,7 +128,7 @@ impl Layout for StaticThings3D {
                     1.0,
                 ];
                 if cam == "left" {
-                    part2_util::write_file(
+                    common::write(
                         &out.join(format!("intrinsics/{id}/{n}.float3")),
                         &float3(&[3, 3], &kf),
                     )?;
@@ -152,7 +149,7 @@ impl Layout for StaticThings3D {
                     .map_err(|e| LayoutError::InvalidSpec(e.to_string()))?;
                 let gdepth: Vec<f32> =
                     depth.iter().map(|&d| if d == BACKGROUND_DEPTH { 0.0 } else { d }).collect();
-                gt.add(&format!("{n}_{cam}"), &g, false, Some(&gdepth))?;
+                gt.add(&format!("{n}_{cam}"), &g, Some(&gdepth))?;
                 sum.files += 4;
             }
             sum.files += gt.finish()?;

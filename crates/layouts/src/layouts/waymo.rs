@@ -39,7 +39,7 @@ use std::path::Path;
 use geloc_synth::{Frame as SynthFrame, Rig, Scene, SceneSpec};
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
 
-use super::part1_util::{
+use super::common::{
     jpeg_rgb, k4, m4, scene_seed, write, write_gt_depth, write_gt_scene, GtFrame, GtScene,
 };
 use super::waymo_pb::{push_record, Msg};

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use geloc_synth::Rig;
 
-use super::part2_util::{self, num, GroundTruth};
+use super::common::{self, num, GroundTruth};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The WildRGB-D writer.
@@ -54,22 +54,22 @@ impl Layout for WildRgbd {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        let (w, h) = part2_util::size(spec, (160, 120))?;
+        let (w, h) = common::size(spec, (160, 120))?;
         let mut sum = WriteSummary::default();
         let mut per_cat: BTreeMap<&str, Vec<String>> = BTreeMap::new();
         for k in 0..spec.scenes {
             let (scene, frames) =
-                part2_util::render(Rig::Orbit, spec.frames, w, h, spec.seed, k, true)?;
+                common::render(Rig::Orbit, spec.frames, w, h, spec.seed, k, true)?;
             let (cat, name) = (category(k), scene_name(k));
             per_cat.entry(cat).or_default().push(name.clone());
             let id = format!("{cat}/{name}");
             let dir = out.join(cat).join("scenes").join(&name);
-            let mut gt = GroundTruth::new(out, "wildrgbd", &id);
+            let mut gt = GroundTruth::new(out, "wildrgbd", &id, true, "mm");
             let mut poses = String::new();
             for (i, f) in frames.iter().enumerate() {
                 let stem = format!("{i:05}");
-                let png = part2_util::png_rgb(w, h, &f.rgb)?;
-                part2_util::write_file(&dir.join(format!("rgb/{stem}.png")), &png)?;
+                let png = common::png_rgb(w, h, &f.rgb)?;
+                common::write(&dir.join(format!("rgb/{stem}.png")), &png)?;
                 let mut gdepth = f.depth.data().to_vec();
                 let mm: Vec<u16> = gdepth
                     .iter_mut()
@@ -83,9 +83,9 @@ impl Layout for WildRgbd {
                         }
                     })
                     .collect();
-                part2_util::write_file(
+                common::write(
                     &dir.join(format!("depth/{stem}.png")),
-                    &part2_util::png_grey16(w, h, &mm)?,
+                    &common::png_gray16(w, h, &mm)?,
                 )?;
                 let mut mask = vec![0u8; w * h];
                 for v in 0..h {
@@ -96,9 +96,9 @@ impl Layout for WildRgbd {
                         }
                     }
                 }
-                part2_util::write_file(
+                common::write(
                     &dir.join(format!("masks/{stem}.png")),
-                    &part2_util::png_grey8(w, h, &mask)?,
+                    &common::png_gray8(w, h, &mask)?,
                 )?;
                 let m = f.world_from_cam.matrix4();
                 let _ = write!(poses, "{i}");
@@ -108,7 +108,7 @@ impl Layout for WildRgbd {
                     }
                 }
                 poses.push('\n');
-                gt.add(&stem, f, true, Some(&gdepth))?;
+                gt.add(&stem, f, Some(&gdepth))?;
                 sum.files += 3;
             }
             if let Some(f) = frames.first() {
@@ -121,9 +121,9 @@ impl Layout for WildRgbd {
                     num(k.cx),
                     num(k.cy)
                 );
-                part2_util::write_file(&dir.join("metadata"), meta.as_bytes())?;
+                common::write(&dir.join("metadata"), meta.as_bytes())?;
             }
-            part2_util::write_file(&dir.join("cam_poses.txt"), poses.as_bytes())?;
+            common::write(&dir.join("cam_poses.txt"), poses.as_bytes())?;
             sum.files += 2 + gt.finish()?;
             sum.scenes += 1;
             sum.frames += frames.len();
@@ -144,7 +144,7 @@ impl Layout for WildRgbd {
                 ),
             ];
             for (name, text) in files {
-                part2_util::write_file(&out.join(cat).join(name), text.as_bytes())?;
+                common::write(&out.join(cat).join(name), text.as_bytes())?;
                 sum.files += 1;
             }
         }

@@ -1,0 +1,337 @@
+//! Plumbing shared by every built-in adapter: sorted directory listings (which never list the
+//! layout writers' `_geloc_ground_truth/` folder), the scene-listing checks
+//! ([`require_dir`], [`found_scenes`]), per-frame faults and the loop that turns per-frame
+//! results into sink items ([`Fault`], [`send_frames`]), colour-image loading, 8-bit mask and
+//! 16-bit depth PNG decoding with size checks, f32 depth checks, and fixed-size numeric arrays
+//! from npz files. No camera-convention arithmetic lives here: each adapter converts its own
+//! dataset's conventions.
+
+use std::path::{Path, PathBuf};
+
+use geloc_core::DepthMap;
+
+use crate::adapter::{AdapterError, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip};
+use crate::error::{ErrorKind, Format, FormatError, WithPath};
+use crate::formats::image_size::{image_dimensions, ImageEncoding};
+use crate::formats::npz::Npz;
+use crate::formats::png16::read_png16;
+use crate::limits::{read_file, Limits};
+
+/// Folder written by the layout writers next to a native layout (never a scene).
+pub(crate) const GROUND_TRUTH_DIR: &str = "_geloc_ground_truth";
+
+/// Entries of `dir`, sorted by path, without the ground-truth folder.
+pub(crate) fn entries(dir: &Path) -> Result<Vec<PathBuf>, AdapterError> {
+    let io = |source| AdapterError::Io { path: dir.to_path_buf(), source };
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(io)? {
+        let p = e.map_err(io)?.path();
+        if p.file_name().is_some_and(|n| n != GROUND_TRUTH_DIR) {
+            v.push(p);
+        }
+    }
+    v.sort();
+    Ok(v)
+}
+
+/// Sub-directories of `dir` with their UTF-8 names, sorted.
+pub(crate) fn subdirs(dir: &Path) -> Result<Vec<(String, PathBuf)>, AdapterError> {
+    Ok(entries(dir)?
+        .into_iter()
+        .filter(|p| p.is_dir())
+        .filter_map(|p| p.file_name().and_then(|n| n.to_str()).map(|n| (n.to_owned(), p.clone())))
+        .collect())
+}
+
+/// The names of the files in `dir` ending with `suffix`, with the suffix removed, sorted.
+pub(crate) fn stems_with_suffix(dir: &Path, suffix: &str) -> Result<Vec<String>, AdapterError> {
+    let mut v: Vec<String> = entries(dir)?
+        .iter()
+        .filter_map(|p| p.file_name()?.to_str()?.strip_suffix(suffix).map(str::to_owned))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Whether `dir` directly holds a file with extension `ext` (e.g. `"npz"`).
+pub(crate) fn has_extension(dir: &Path, ext: &str) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut it| {
+        it.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == ext)))
+    })
+}
+
+/// The "not this layout" error of `dataset` for `root`.
+pub(crate) fn incompatible(
+    dataset: &'static str,
+    root: &Path,
+    reason: impl Into<String>,
+) -> AdapterError {
+    AdapterError::Incompatible { dataset, root: root.to_path_buf(), reason: reason.into() }
+}
+
+/// `Incompatible` ("not a directory") unless `root` is a directory.
+pub(crate) fn require_dir(dataset: &'static str, root: &Path) -> Result<(), AdapterError> {
+    if root.is_dir() {
+        Ok(())
+    } else {
+        Err(incompatible(dataset, root, "not a directory"))
+    }
+}
+
+/// The scene reference `name` of `dataset` under `root`.
+pub(crate) fn scene_ref(dataset: &'static str, root: &Path, name: String) -> SceneRef {
+    SceneRef { dataset, name, root: root.to_path_buf() }
+}
+
+/// The scenes found under `root`, sorted; `Incompatible` with `reason` when there are none.
+pub(crate) fn found_scenes(
+    dataset: &'static str,
+    root: &Path,
+    mut scenes: Vec<SceneRef>,
+    reason: impl Into<String>,
+) -> Result<Vec<SceneRef>, AdapterError> {
+    if scenes.is_empty() {
+        return Err(incompatible(dataset, root, reason));
+    }
+    scenes.sort();
+    Ok(scenes)
+}
+
+/// A frame that could not be turned into a view: the file at fault, a reason code, detail.
+#[derive(Debug)]
+pub(crate) struct Fault {
+    /// File at fault (or that was expected).
+    pub path: PathBuf,
+    /// Machine-readable reason code.
+    pub reason: &'static str,
+    /// Human-readable detail.
+    pub detail: String,
+}
+
+impl Fault {
+    /// A fault for `path`.
+    pub(crate) fn new(path: &Path, reason: &'static str, detail: impl ToString) -> Self {
+        Self { path: path.to_path_buf(), reason, detail: detail.to_string() }
+    }
+
+    /// The skip item of this fault for `frame` of `scene`.
+    pub(crate) fn item(self, scene: &str, frame: &str) -> SceneItem {
+        SceneItem::Skipped(Skip {
+            scene: scene.to_owned(),
+            frame_id: Some(frame.to_owned()),
+            path: self.path,
+            reason: self.reason,
+            detail: self.detail,
+        })
+    }
+}
+
+/// The sink item of one frame's result.
+pub(crate) fn frame_item(scene: &str, frame: &str, r: Result<RawView, Fault>) -> SceneItem {
+    match r {
+        Ok(v) => SceneItem::View(Box::new(v)),
+        Err(f) => f.item(scene, frame),
+    }
+}
+
+/// Sends the frames `(frame id, data)` of `scene`, in the given order, to `sink` as views or
+/// skips (`view` builds a frame's view); stops early when the sink asks to.
+pub(crate) fn send_frames<T>(
+    scene: &str,
+    frames: impl IntoIterator<Item = (String, T)>,
+    sink: &mut Sink<'_>,
+    mut view: impl FnMut(&str, T) -> Result<RawView, Fault>,
+) {
+    for (id, data) in frames {
+        let r = view(&id, data);
+        if sink(frame_item(scene, &id, r)).is_break() {
+            break;
+        }
+    }
+}
+
+/// Reads an encoded JPEG / PNG and its size from its header. Missing file: `missing_image`;
+/// unreadable or undecodable header, or a zero-sized image: `bad_image`.
+pub(crate) fn load_rgb(path: &Path, limits: &Limits) -> Result<(RgbImage, u32, u32), Fault> {
+    if !path.is_file() {
+        return Err(Fault::new(path, "missing_image", "image file not found"));
+    }
+    let bytes =
+        read_file(path, Format::Image, limits).map_err(|e| Fault::new(path, "bad_image", e))?;
+    let (encoding, w, h) = image_dimensions(&bytes)
+        .map_err(|e| Fault::new(path, "bad_image", FormatError::new(path, Format::Image, e)))?;
+    if w == 0 || h == 0 {
+        return Err(Fault::new(
+            path,
+            "bad_image",
+            format!("{}: empty image {w}x{h}", path.display()),
+        ));
+    }
+    Ok((RgbImage { bytes, encoding }, w, h))
+}
+
+/// [`load_rgb`], and the file must be complete: a JPEG ending with the EOI marker (up to 64
+/// bytes of trailing padding, which occurs in the wild, are accepted), a PNG ending with its
+/// IEND chunk; a truncated file is `bad_image`.
+pub(crate) fn load_rgb_complete(
+    path: &Path,
+    limits: &Limits,
+) -> Result<(RgbImage, u32, u32), Fault> {
+    let (img, w, h) = load_rgb(path, limits)?;
+    let complete = match img.encoding {
+        ImageEncoding::Jpeg => img.bytes.windows(2).rev().take(64).any(|w| w == [0xff, 0xd9]),
+        ImageEncoding::Png => {
+            img.bytes.ends_with(&[0x49, 0x45, 0x4e, 0x44, 0xae, 0x42, 0x60, 0x82])
+        }
+    };
+    if !complete {
+        return Err(Fault::new(
+            path,
+            "bad_image",
+            format!("{}: image: truncated ({:?} end marker missing)", path.display(), img.encoding),
+        ));
+    }
+    Ok((img, w, h))
+}
+
+/// Builds a depth map of `w x h` from f32 values that must match the image size; NaN,
+/// infinite and negative values are zeroed (counted in the returned total).
+pub(crate) fn depth_f32(
+    path: &Path,
+    (dw, dh): (usize, usize),
+    (w, h): (u32, u32),
+    data: Vec<f32>,
+) -> Result<(DepthMap, usize), Fault> {
+    if (dw, dh) != (w as usize, h as usize) {
+        return Err(Fault::new(
+            path,
+            "depth_size_mismatch",
+            format!("{}: depth is {dw}x{dh}, image is {w}x{h}", path.display()),
+        ));
+    }
+    let (d, s) = DepthMap::from_f32(dw, dh, data)
+        .map_err(|e| Fault::new(path, "bad_depth", format!("{}: {e}", path.display())))?;
+    Ok((d, s.non_finite + s.negative))
+}
+
+/// Reads a 16-bit grey depth PNG of the image size `w x h` as `sample * scale` (0 = invalid).
+/// Undecodable: `bad_depth`; another size: `depth_size_mismatch`.
+pub(crate) fn depth_png16(
+    path: &Path,
+    (w, h): (u32, u32),
+    scale: f64,
+    limits: &Limits,
+) -> Result<DepthMap, Fault> {
+    let g = read_png16(path, limits).map_err(|e| Fault::new(path, "bad_depth", e))?;
+    if (g.width, g.height) != (w, h) {
+        return Err(Fault::new(
+            path,
+            "depth_size_mismatch",
+            format!("{}: depth is {}x{}, image is {w}x{h}", path.display(), g.width, g.height),
+        ));
+    }
+    DepthMap::from_u16(w as usize, h as usize, &g.data, scale)
+        .map_err(|e| Fault::new(path, "bad_depth", format!("{}: {e}", path.display())))
+}
+
+/// An 8-bit single-channel image (mask), row-major.
+pub(crate) struct Gray8 {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// Samples.
+    pub data: Vec<u8>,
+}
+
+/// Decodes an 8-bit grayscale PNG (masks); other colour types are refused.
+pub(crate) fn read_mask_png(path: &Path, limits: &Limits) -> Result<Gray8, FormatError> {
+    let bytes = read_file(path, Format::Image, limits)?;
+    decode_mask_png(&bytes, limits).with_path(path, Format::Image)
+}
+
+fn decode_mask_png(bytes: &[u8], limits: &Limits) -> Result<Gray8, ErrorKind> {
+    let budget = usize::try_from(limits.max_array_bytes).unwrap_or(usize::MAX);
+    let mut dec = png::Decoder::new_with_limits(bytes, png::Limits { bytes: budget });
+    dec.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = dec.read_info().map_err(|e| ErrorKind::decode("PNG", e))?;
+    let info = reader.info();
+    let (w, h) = (info.width, info.height);
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        return Err(ErrorKind::Unsupported(format!(
+            "mask PNG is {:?} {:?}, expected 8-bit grayscale",
+            info.color_type, info.bit_depth
+        )));
+    }
+    let n = limits.array_bytes(&[u64::from(w), u64::from(h)], 1)? as usize;
+    let mut buf = vec![0u8; reader.output_buffer_size().max(n)];
+    let out = reader.next_frame(&mut buf).map_err(|e| ErrorKind::decode("PNG", e))?;
+    let row = out.line_size;
+    let mut data = Vec::with_capacity(n);
+    for r in 0..h as usize {
+        let line = buf
+            .get(r * row..r * row + w as usize)
+            .ok_or_else(|| ErrorKind::Invalid("PNG row out of range".into()))?;
+        data.extend_from_slice(line);
+    }
+    Ok(Gray8 { width: w, height: h, data })
+}
+
+/// Reads a mask PNG of the image size `w x h` and zeroes `depth` where `keep(sample)` is
+/// false. Reasons: `missing_mask` / `bad_mask` (undecodable), `size_reason` (other size).
+pub(crate) fn apply_mask(
+    depth: &mut DepthMap,
+    path: &Path,
+    (w, h): (u32, u32),
+    size_reason: &'static str,
+    keep: impl Fn(u8) -> bool,
+    limits: &Limits,
+) -> Result<(), Fault> {
+    let mask = read_mask_png(path, limits).map_err(|e| {
+        let reason = if path.is_file() { "bad_mask" } else { "missing_mask" };
+        Fault::new(path, reason, e)
+    })?;
+    if (mask.width, mask.height) != (w, h) {
+        return Err(Fault::new(
+            path,
+            size_reason,
+            format!("{}: mask is {}x{}, image is {w}x{h}", path.display(), mask.width, mask.height),
+        ));
+    }
+    for (z, &m) in depth.data_mut().iter_mut().zip(&mask.data) {
+        if !keep(m) {
+            *z = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// A file-backed npz archive.
+pub(crate) type NpzFile = Npz<std::io::BufReader<std::fs::File>>;
+
+/// Opens an npz archive; failures are `bad_camera` faults naming it.
+pub(crate) fn open_npz(path: &Path, limits: &Limits) -> Result<NpzFile, Fault> {
+    Npz::open(path, limits).map_err(|e| Fault::new(path, "bad_camera", e))
+}
+
+/// The numeric array `key` of an npz archive as exactly `N` f64 values (e.g. a 3x3 matrix,
+/// row-major); a missing key, a non-numeric dtype or another element count is a `bad_camera`
+/// fault naming the file and key.
+pub(crate) fn npz_f64s<const N: usize>(
+    z: &mut NpzFile,
+    key: &str,
+    path: &Path,
+) -> Result<[f64; N], Fault> {
+    let a = z.array(key).map_err(|e| Fault::new(path, "bad_camera", e))?;
+    let v = a
+        .to_f64()
+        .map_err(|e| Fault::new(path, "bad_camera", format!("{}: {key}: {e}", path.display())))?;
+    let n = v.len();
+    <[f64; N]>::try_from(v).map_err(|_| {
+        Fault::new(
+            path,
+            "bad_camera",
+            format!("{}: {key} has {n} values, expected {N}", path.display()),
+        )
+    })
+}
