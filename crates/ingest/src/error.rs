@@ -45,6 +45,10 @@ pub enum Format {
     Json,
     /// A plain-text list (scene lists, `pair.txt`, pose tables).
     Text,
+    /// Stanford PLY mesh.
+    Ply,
+    /// ScanNet++ iPhone `depth.bin` stream.
+    DepthBin,
 }
 
 impl fmt::Display for Format {
@@ -68,6 +72,8 @@ impl fmt::Display for Format {
             Format::Image => "image",
             Format::Json => "JSON",
             Format::Text => "text",
+            Format::Ply => "PLY",
+            Format::DepthBin => "ScanNet++ depth.bin",
         };
         f.write_str(s)
     }

@@ -21,8 +21,10 @@ pub mod formats;
 pub mod ingest_log;
 pub mod limits;
 pub mod manifest;
+pub mod raster;
 pub mod run;
 pub mod store;
+pub mod undistort;
 
 pub use adapter::{Adapter, AdapterError, RawView, Registry};
 pub use error::{ErrorKind, Format, FormatError};
