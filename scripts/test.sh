@@ -18,5 +18,7 @@ bash scripts/fuzz.sh --check
 if [ -d tests/python ]; then
   echo "== python tests"
   bash scripts/py_env.sh
+  # The CLI binary `cargo test` just built (tests/python/test_py_cli.py runs it).
+  export GELOC_BIN="$CARGO_TARGET_DIR/debug/geloc"
   "$HOME/.cache/geloc/venv/bin/python" -m pytest -q tests/python
 fi

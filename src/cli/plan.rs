@@ -119,6 +119,17 @@ fn show(a: ShowArgs) -> anyhow::Result<ExitCode> {
             for r in &rows {
                 groups.entry((r.dataset.clone(), r.split.clone())).or_default().push(r.clone());
             }
+            // Split "all" = every split of the dataset in split order (as the plan's lookup).
+            let mut datasets: Vec<String> = groups.keys().map(|(d, _)| d.clone()).collect();
+            datasets.dedup();
+            for d in datasets {
+                let all: Vec<PairRow> = groups
+                    .iter()
+                    .filter(|((x, s), _)| *x == d && s != "all")
+                    .flat_map(|(_, v)| v.iter().cloned())
+                    .collect();
+                groups.entry((d, "all".to_string())).or_insert(all);
+            }
             (catalog_from_rows(&rows), Some(groups), format!("pair tables in {}", dir.display()))
         }
         None => {

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 geloc = pytest.importorskip("geloc")
+from geloc.dataset import view_key  # noqa: E402
+from shard_reader import Shard  # noqa: E402
 from test_py_common import GLOBAL_BATCH, plan, synthetic_set  # noqa: E402
 
 
@@ -103,7 +105,7 @@ def _worker(args):
     return out
 
 
-@pytest.mark.parametrize("method", ["fork", "spawn"])
+@pytest.mark.parametrize("method", ["fork", "forkserver", "spawn"])
 def test_multiprocess_epoch_every_pair_once(method):
     ds = dataset()
     _ = ds[0]  # the parent has opened its maps; workers must not reuse them
@@ -160,7 +162,10 @@ def test_corrupted_record_names_shard_and_record(tmp_path):
     shutil.copytree(src, dst)
     shard = sorted(x for x in dst.iterdir() if x.name != "manifest.json")[0]
     data = bytearray(shard.read_bytes())
-    mid = len(data) // 2
+    # Flip 64 bytes in the middle of one record (found by the independent reader's index).
+    index = Shard(bytes(data)).index
+    rec = len(index) // 2
+    mid = int(index[rec]["offset"]) + int(index[rec]["length"]) // 2
     data[mid : mid + 64] = bytes(b ^ 0xA5 for b in data[mid : mid + 64])
     shard.write_bytes(bytes(data))
     ds = geloc.PairDataset(geloc.Shards(str(dst / "manifest.json")), plan())
@@ -171,7 +176,15 @@ def test_corrupted_record_names_shard_and_record(tmp_path):
         except geloc.CorruptRecordError as e:
             errors.append(str(e))
     assert errors, "no read hit the corrupted record"
-    assert all(shard.name in m and "record" in m for m in errors), errors
+    assert all(shard.name in m and f"record {rec}:" in m for m in errors), errors
+    # Exactly the pairs that use the corrupted view fail.
+    key = Shard(bytes(data)).key(rec)
+    uses = []
+    for i in range(len(ds)):
+        d, scene, a, b = ds.plan.pair_keys(i)
+        if key in (view_key(d, scene, a), view_key(d, scene, b)):
+            uses.append(i)
+    assert len(errors) == len(uses) > 0
     assert issubclass(geloc.CorruptRecordError, geloc.GelocError)
 
 
@@ -200,3 +213,30 @@ def test_torch_dataloader_if_available():
         assert b1["img"].shape[0] == GLOBAL_BATCH
         n += 1
     assert n == ds.plan.steps(0)
+
+
+def _resume_worker(args):
+    """A fresh (spawned) process: load the pickled state and deliver the rest of the epoch."""
+    ds, state = args
+    s = geloc.BatchSampler(ds.plan, state["rank"], state["world"])
+    s.load_state_dict(state)
+    return [[(a["instance"], b["instance"], a["true_shape"].tolist()) for a, b in
+             (ds[i] for i in batch)] for batch in s]
+
+
+def test_resume_mid_epoch_in_a_new_process_delivers_the_rest_exactly():
+    ds = dataset()
+    ctx = mp.get_context("spawn")
+    for world, rank in ((1, 0), (2, 1)):
+        s = geloc.BatchSampler(ds.plan, rank, world)
+        s.set_epoch(2)
+        whole = [[(a["instance"], b["instance"], a["true_shape"].tolist()) for a, b in
+                  (ds[i] for i in batch)] for batch in s]
+        assert len(whole) == ds.plan.steps(2) >= 3
+        s.set_epoch(2)
+        it = iter(s)
+        done = [next(it), next(it)]  # the trainer finished two steps, then crashed
+        state = pickle.loads(pickle.dumps(s.state_dict(len(done))))
+        with ctx.Pool(1) as pool:
+            rest = pool.map(_resume_worker, [(ds, state)])[0]
+        assert rest == whole[len(done):]

@@ -1,6 +1,6 @@
 """geloc: training shards, epoch plans and GCR geometry for PyTorch trainers.
 
-* `Shards`, `PairDataset`, `collate` (geloc.dataset): DUSt3R / ReLoc3R view dicts.
+* `Shards`, `PairDataset`, `collate`, `view_key` (geloc.dataset): DUSt3R / ReLoc3R view dicts.
 * `Plan`, `BatchSampler` (geloc.sampler): epoch plans, rank slices, O(1) exact resume.
 * `correspondences_3d2d`, `weighted_ransac_pnp`, `PnpResult`: geometry, GIL released.
 * Exceptions: `GelocError` > `ShardError` > `CorruptRecordError`; `KeyNotFoundError`,
@@ -26,7 +26,7 @@ from ._geloc import (
     weighted_ransac_pnp,
     write_synthetic_set,
 )
-from .dataset import PairDataset, Shards, collate
+from .dataset import PairDataset, Shards, collate, view_key
 from .sampler import BatchSampler
 
 __all__ = [
@@ -45,6 +45,7 @@ __all__ = [
     "collate",
     "correspondences_3d2d",
     "problem_seed",
+    "view_key",
     "weighted_ransac_pnp",
     "write_synthetic_set",
 ]

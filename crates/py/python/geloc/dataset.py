@@ -76,6 +76,11 @@ class Shards:
         return f"Shards({self.manifest!r}, verify={self.verify!r})"
 
 
+def view_key(dataset: str, scene: str, view: str) -> str:
+    """The shard key `dataset/scene/frame` of a pair-table view id (mined tables store the
+    whole key, imported / synthetic ones the frame only), as `geloc_train::pair_table::row_key`."""
+    prefix = f"{dataset}/{scene}/"
+    return view if view.startswith(prefix) else prefix + view
 
 
 def _img(rgb: np.ndarray) -> np.ndarray:
@@ -124,8 +129,8 @@ class PairDataset:
         if index < 0:
             index += len(self)
         dataset, scene, va, vb = self.plan.pair_keys(index)
-        i1 = self.shards.find(f"{dataset}/{scene}/{va}")
-        i2 = self.shards.find(f"{dataset}/{scene}/{vb}")
+        i1 = self.shards.find(view_key(dataset, scene, va))
+        i2 = self.shards.find(view_key(dataset, scene, vb))
         p = self.shards.pair(i1, i2, short, self.rel_tol)
         views = []
         for j in (1, 2):
