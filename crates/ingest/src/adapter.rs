@@ -217,6 +217,7 @@ impl Registry {
                 Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),
                 Arc::new(crate::adapters::wildrgbd::WildRgbd::default()),
                 Arc::new(crate::adapters::realestate10k::RealEstate10K::new()),
+                Arc::new(crate::adapters::waymo::Waymo),
             ];
             for a in builtins {
                 // Built-in names are distinct literals; a clash would be a programming error

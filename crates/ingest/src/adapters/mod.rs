@@ -9,4 +9,5 @@ pub mod megadepth;
 pub mod realestate10k;
 pub mod scannetpp;
 pub mod staticthings3d;
+pub mod waymo;
 pub mod wildrgbd;

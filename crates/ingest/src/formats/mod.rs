@@ -22,4 +22,6 @@ pub mod re10k;
 pub(crate) mod text;
 pub mod tfrecord;
 pub mod traj;
+pub mod waymo_camera;
+pub mod waymo_lidar;
 pub mod waymo_proto;

@@ -31,16 +31,20 @@
 //! vehicle pose, so mixing up `Frame.pose` and `CameraImage.pose` shows as depth errors.
 //! Odd-numbered segments carry lens distortion: their JPEGs are the pinhole render warped
 //! through the OpenCV model `[k1, k2, p1, p2, k3]`; even ones have zero distortion. Renders
-//! are global-shutter (`rolling_shutter_direction = GLOBAL_SHUTTER`).
+//! are global-shutter (`rolling_shutter_direction = GLOBAL_SHUTTER`). Ground truth:
+//! `_geloc_ground_truth/<scene key>.json` (K pixel-centre, `world_from_cam`, the exact dense
+//! depth of the pinhole render per frame) and, for distorted segments, the pinhole render as
+//! [`pinhole_png_path`].
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use geloc_synth::{Frame as SynthFrame, Rig, Scene, SceneSpec};
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
 
 use super::common::{
-    jpeg_rgb, k4, m4, scene_seed, write, write_gt_depth, write_gt_scene, GtFrame, GtScene,
+    jpeg_rgb, k4, m4, png_rgb, scene_key, scene_seed, write, write_gt_depth, write_gt_scene,
+    GtFrame, GtScene, GROUND_TRUTH_DIR,
 };
 use super::waymo_pb::{push_record, Msg};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
@@ -59,7 +63,7 @@ pub const FRONT_SHAPE: (usize, usize) = (16, 240);
 /// Maximum ranges (m) of the TOP and FRONT lidars.
 pub const MAX_RANGE: (f64, f64) = (75.0, 20.0);
 /// Distortion `[k1, k2, p1, p2, k3]` of odd-numbered segments.
-pub const DISTORTION: [f64; 5] = [-0.05, 0.012, 0.0006, -0.0004, 0.0];
+pub const DISTORTION: [f64; 5] = [-0.3, 0.1, 0.001, -0.0008, 0.0];
 /// How far (m, along the vehicle's forward axis) the lidar sweep centre is ahead of the
 /// cameras' vehicle pose.
 pub const LIDAR_LEAD: f64 = 0.25;
@@ -88,6 +92,12 @@ pub fn scene_spec(spec: &LayoutSpec, k: usize) -> SceneSpec {
 /// Frame id of step `s`, camera index `c` (0-based): DUSt3R's `{frame:05d}_{camera name}`.
 pub fn frame_id(s: usize, c: usize) -> String {
     format!("{s:05}_{}", c + 1)
+}
+
+/// Where the pinhole (undistorted) render of a frame of a distorted segment `k` is written:
+/// `<out>/_geloc_ground_truth/<scene key>/<frame id>_pinhole.png`.
+pub fn pinhole_png_path(out: &Path, k: usize, frame_id: &str) -> PathBuf {
+    out.join(GROUND_TRUTH_DIR).join(scene_key(&scene_id(k))).join(format!("{frame_id}_pinhole.png"))
 }
 
 /// `A`: OpenCV coordinates of a Waymo-camera-axes vector.
@@ -407,6 +417,11 @@ fn write_segment(spec: &LayoutSpec, k: usize, out: &Path) -> Result<usize, Layou
                 .double(7, t0 + 0.04)
                 .double(8, t0 + 0.06);
             fm.msg(4, &img);
+            if k % 2 == 1 {
+                // The undistorted truth, for checking the adapter's undistortion.
+                let png = png_rgb(f.width, f.height, &f.rgb)?;
+                write(&pinhole_png_path(out, k, &frame_id(s, c)), &png)?;
+            }
             let depth = write_gt_depth(out, &scene_name, s * CAMERAS + c, f.depth.data())?;
             gt.frames.push(GtFrame {
                 frame_id: frame_id(s, c),

@@ -1,0 +1,285 @@
+//! Waymo Open Dataset v1 (perception): `<root>/[<split>/]<segment>.tfrecord`, one segment =
+//! one scene, one view per `CameraImage` (datasets.md §5.1).
+//!
+//! Every record's masked CRC32C (length and data) is validated by
+//! [`crate::formats::tfrecord`]; a bad record, a truncated file or an undecodable `Frame`
+//! fails the scene with an error naming the file and the record. Scene ids are the file's
+//! path under the root without `.tfrecord` (`training/segment-…_with_camera_labels`), frame
+//! ids DUSt3R's `{record:05}_{camera name number}` (`00000_1` = FRONT of the first frame).
+//!
+//! Per view: `K` from `CameraCalibration.intrinsic` with Waymo's pixel-edge principal point
+//! moved to geloc's pixel-centre convention (`c - 0.5`,
+//! [`geloc_core::convert::waymo::intrinsics`]); `world_from_cam = CameraImage.pose ·
+//! extrinsic · A⁻¹` (the vehicle pose *at the image's own timestamp*, not `Frame.pose`;
+//! `A` = Waymo camera axes x forward / y left / z up → OpenCV,
+//! [`geloc_core::convert::waymo::world_from_cam`]). Metric.
+//!
+//! **Lens distortion.** The view store holds a pinhole `K` only (no distortion field), and
+//! every later stage (stride-8 unprojection, correspondences, PnP) assumes a pinhole. So a
+//! camera with non-zero `[k1, k2, p1, p2, k3]` has its JPEG decoded, *undistorted* to the
+//! pinhole model of its own `fx, fy, cx, cy` at the same size, and re-encoded (JPEG quality
+//! [`UNDISTORTED_JPEG_QUALITY`]); the lidar depth is projected with that pinhole, so image,
+//! depth and `K` agree (DUSt3R instead keeps the distorted image with a pinhole `K`,
+//! datasets.md §5.5). A camera without distortion keeps its JPEG bytes untouched (after a
+//! full decode that validates them).
+//!
+//! **Rolling shutter.** Waymo cameras read out column by column (tens of ms); the store
+//! holds one pose per image, so each image is treated as global-shutter at
+//! `CameraImage.pose` (`pose_timestamp`, the middle of the exposure). Depth is projected
+//! with that same pose, so depth and pose are consistent; the image content of the first
+//! and last columns is displaced from that model by the ego motion during half a read-out
+//! (`speed x (camera_readout_done_time - camera_trigger_time) / 2`, ~0.2 m at 10 m/s). The
+//! lidar's own rolling sweep *is* compensated: TOP points are placed with the per-pixel
+//! pose image (see [`crate::formats::waymo_lidar`]).
+//!
+//! **Depth.** First-return points of every lidar, in the world frame, projected into each
+//! camera with a z-buffer (nearest wins) — sparse, 0 = invalid. A frame whose lasers carry
+//! no range image (e.g. the real sample file) yields views without depth (`depth = None`,
+//! stored as `has_depth = 0`); a malformed range image turns that frame's views into skips
+//! (`bad_range_image`). Lidar points occluded from the camera but seen from the roof (the
+//! lidar–camera parallax) are not removed.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+use geloc_core::convert::waymo::{intrinsics as waymo_intrinsics, world_from_cam};
+use geloc_core::DepthMap;
+
+use crate::adapter::{
+    Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
+};
+use crate::error::{ErrorKind, Format, FormatError};
+use crate::formats::image_size::ImageEncoding;
+use crate::formats::tfrecord::TfRecordReader;
+use crate::formats::waymo_camera::{is_distorted, project_depth, undistort};
+use crate::formats::waymo_lidar::{frame_points, LidarPoints};
+use crate::formats::waymo_proto::{decode_frame, CameraImage, Context, Frame, Transform};
+use crate::limits::Limits;
+use crate::store::rgb::{decode_rgb8, encode_jpeg};
+use crate::store::RgbEncoding;
+
+/// The Waymo adapter.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Waymo;
+
+const NAME: &str = "waymo";
+/// JPEG quality of undistorted images.
+pub const UNDISTORTED_JPEG_QUALITY: u8 = 95;
+const EXT: &str = "tfrecord";
+
+fn tfrecords(dir: &Path) -> Result<Vec<PathBuf>, AdapterError> {
+    let io = |source| AdapterError::Io { path: dir.to_path_buf(), source };
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(io)? {
+        v.push(e.map_err(io)?.path());
+    }
+    v.sort();
+    Ok(v)
+}
+
+fn scene_of(root: &Path, file: &Path) -> Option<String> {
+    let rel = file.strip_prefix(root).ok()?.to_str()?;
+    rel.strip_suffix(".tfrecord").map(|s| s.replace('\\', "/"))
+}
+
+impl Adapter for Waymo {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn description(&self) -> &'static str {
+        "Waymo Open v1 segment TFRecords: 5 cameras (undistorted), lidar depth by z-buffer (metric)"
+    }
+
+    fn metric(&self) -> bool {
+        true
+    }
+
+    fn has_depth(&self) -> bool {
+        true
+    }
+
+    fn list_scenes(&self, root: &Path, _limits: &Limits) -> Result<Vec<SceneRef>, AdapterError> {
+        if !root.is_dir() {
+            return Err(AdapterError::Incompatible {
+                dataset: NAME,
+                root: root.to_path_buf(),
+                reason: "not a directory".into(),
+            });
+        }
+        let mut files = Vec::new();
+        for p in tfrecords(root)? {
+            if p.is_dir() {
+                files.extend(
+                    tfrecords(&p)?
+                        .into_iter()
+                        .filter(|f| f.is_file() && f.extension().is_some_and(|e| e == EXT)),
+                );
+            } else if p.extension().is_some_and(|e| e == EXT) {
+                files.push(p);
+            }
+        }
+        let mut scenes: Vec<SceneRef> = files
+            .iter()
+            .filter_map(|f| scene_of(root, f))
+            .map(|name| SceneRef { dataset: NAME, name, root: root.to_path_buf() })
+            .collect();
+        if scenes.is_empty() {
+            return Err(AdapterError::Incompatible {
+                dataset: NAME,
+                root: root.to_path_buf(),
+                reason: "no *.tfrecord files (directly or one directory down)".into(),
+            });
+        }
+        scenes.sort();
+        Ok(scenes)
+    }
+
+    fn read_scene(
+        &self,
+        scene: &SceneRef,
+        limits: &Limits,
+        sink: &mut Sink<'_>,
+    ) -> Result<(), AdapterError> {
+        let path = scene.root.join(format!("{}.{EXT}", scene.name));
+        if !path.is_file() {
+            return Err(AdapterError::Missing { path, what: "Waymo segment .tfrecord" });
+        }
+        let mut context: Option<Context> = None;
+        for (index, record) in TfRecordReader::open(&path, limits)?.enumerate() {
+            let record = record?;
+            let frame = decode_frame(&record).map_err(|k| {
+                FormatError::new(
+                    &path,
+                    Format::WaymoProto,
+                    ErrorKind::Invalid(format!("record {index}: Frame: {k}")),
+                )
+            })?;
+            if let Some(c) = &frame.context {
+                if !c.camera_calibrations.is_empty() || context.is_none() {
+                    context = Some(c.clone());
+                }
+            }
+            let ctx = context.clone().unwrap_or_default();
+            if read_frame(scene, &path, index, &frame, &ctx, limits, sink).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+struct FrameCtx<'a> {
+    scene: &'a SceneRef,
+    path: &'a Path,
+    lidar: &'a Result<LidarPoints, String>,
+    limits: &'a Limits,
+}
+
+/// Emits the views (or skips) of one frame, cameras in name order.
+fn read_frame(
+    scene: &SceneRef,
+    path: &Path,
+    index: usize,
+    frame: &Frame,
+    ctx: &Context,
+    limits: &Limits,
+    sink: &mut Sink<'_>,
+) -> ControlFlow<()> {
+    let lidar = frame_points(frame, &ctx.laser_calibrations, limits)
+        .map_err(|e| format!("record {index}: {e}"));
+    let fc = FrameCtx { scene, path, lidar: &lidar, limits };
+    let mut images: Vec<&CameraImage> = frame.images.iter().collect();
+    images.sort_by_key(|i| i.name.unwrap_or(0));
+    for img in images {
+        let cam = img.name.unwrap_or(0);
+        let frame_id = format!("{index:05}_{cam}");
+        let item = match camera_view(&fc, &frame_id, img, ctx) {
+            Ok(v) => SceneItem::View(Box::new(v)),
+            Err((reason, detail)) => SceneItem::Skipped(Skip {
+                scene: scene.name.clone(),
+                frame_id: Some(frame_id),
+                path: path.to_path_buf(),
+                reason,
+                detail: format!("record {index}: {detail}"),
+            }),
+        };
+        sink(item)?;
+    }
+    ControlFlow::Continue(())
+}
+
+fn matrix16(t: Option<&Transform>) -> Option<[f64; 16]> {
+    <[f64; 16]>::try_from(t?.transform.as_slice()).ok()
+}
+
+type Fault = (&'static str, String);
+
+fn camera_view(
+    fc: &FrameCtx<'_>,
+    frame_id: &str,
+    img: &CameraImage,
+    ctx: &Context,
+) -> Result<RawView, Fault> {
+    let cam = img.name.unwrap_or(0);
+    let cal = ctx
+        .camera_calibrations
+        .iter()
+        .find(|c| c.name == Some(cam))
+        .ok_or(("missing_intrinsics", format!("no CameraCalibration for camera {cam}")))?;
+    let (k, dist) = waymo_intrinsics(&cal.intrinsic)
+        .map_err(|e| ("invalid_intrinsics", format!("camera {cam}: {e}")))?;
+    if !dist.iter().all(|d| d.is_finite()) {
+        return Err(("invalid_intrinsics", format!("camera {cam}: non-finite distortion")));
+    }
+    let ext = matrix16(cal.extrinsic.as_ref())
+        .ok_or(("invalid_extrinsic", format!("camera {cam}: extrinsic is not 16 values")))?;
+    let v2g = matrix16(img.pose.as_ref())
+        .ok_or(("missing_pose", format!("camera {cam}: CameraImage.pose is not 16 values")))?;
+    let pose =
+        world_from_cam(&ext, &v2g).map_err(|e| ("invalid_pose", format!("camera {cam}: {e}")))?;
+    let bytes = img
+        .image
+        .as_deref()
+        .filter(|b| !b.is_empty())
+        .ok_or(("missing_image", format!("camera {cam}: no image bytes")))?;
+    let max_pixels = fc.limits.max_array_bytes / 3;
+    let rgb = decode_rgb8(bytes, RgbEncoding::Jpeg, max_pixels)
+        .map_err(|e| ("bad_image", format!("camera {cam}: JPEG: {e}")))?;
+    let (w, h) = (rgb.width, rgb.height);
+    if let (Some(cw), Some(ch)) = (cal.width, cal.height) {
+        if (i64::from(cw), i64::from(ch)) != (i64::from(w), i64::from(h)) {
+            return Err((
+                "image_size_mismatch",
+                format!("camera {cam}: image is {w}x{h}, calibration says {cw}x{ch}"),
+            ));
+        }
+    }
+    let rgb_bytes = if is_distorted(&dist) {
+        encode_jpeg(&undistort(&rgb, &k, &dist), UNDISTORTED_JPEG_QUALITY)
+            .map_err(|e| ("bad_image", format!("camera {cam}: re-encoding: {e}")))?
+    } else {
+        bytes.to_vec()
+    };
+    let lidar = fc.lidar.as_ref().map_err(|e| ("bad_range_image", e.clone()))?;
+    let depth: Option<DepthMap> = if lidar.points.is_empty() {
+        None
+    } else {
+        Some(project_depth(&lidar.points, &pose, &k, w as usize, h as usize).0)
+    };
+    Ok(RawView {
+        dataset: NAME,
+        scene: fc.scene.name.clone(),
+        frame_id: frame_id.to_owned(),
+        rgb: RgbImage { bytes: rgb_bytes, encoding: ImageEncoding::Jpeg },
+        width: w,
+        height: h,
+        depth_source: if depth.is_some() { DepthSource::Dataset } else { DepthSource::None },
+        has_depth: depth.is_some(),
+        depth,
+        intrinsics: k,
+        world_from_cam: pose,
+        metric: true,
+        source: fc.path.to_path_buf(),
+    })
+}

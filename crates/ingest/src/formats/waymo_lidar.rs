@@ -1,0 +1,226 @@
+//! Waymo v1 lidar range images to world-frame points (first return only).
+//!
+//! For each `Laser` of a `Frame` with a non-empty `ri_return1.range_image_compressed`:
+//! the zlib `MatrixFloat` `[H, W, 4]` is decompressed (channel 0 = range in metres; a cell is
+//! a return iff its range is finite and > 0); row `i` gets the inclination
+//! `incl[H - 1 - i]` where `incl` is the calibration's explicit `beam_inclinations` when
+//! present (stored ascending, as Waymo's `frame_utils` reverses them) or else the uniform
+//! `min + (k + 0.5) / H (max - min)` (`range_image_utils.compute_inclination`); column `j`
+//! of `W` gets the azimuth `((W - j - 0.5) / W * 2 - 1) π - atan2(E[1][0], E[0][0])`
+//! (`compute_range_image_polar`, `E` the lidar extrinsic). The sensor-frame point
+//! `r (cos az cos inc, sin az cos inc, sin inc)` goes to the vehicle frame by `E` and to the
+//! world by the cell's vehicle→global pose: the TOP lidar's per-pixel pose image
+//! (`range_image_pose_compressed`, `[H, W, 6]` = roll, pitch, yaw, x, y, z with
+//! `R = Rz(yaw) Ry(pitch) Rx(roll)`), which undoes the ego motion during its rolling sweep,
+//! or `Frame.pose` for range images without one (Waymo's "virtual" range images, built in the
+//! frame's vehicle frame). The second return is never used.
+
+use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
+
+use crate::error::ErrorKind;
+use crate::formats::waymo_proto::{decompress_matrix_float, Frame, LaserCalibration, Transform};
+use crate::limits::Limits;
+
+/// World-frame lidar points of one frame and what produced them.
+#[derive(Debug, Clone, Default)]
+pub struct LidarPoints {
+    /// Points in the global (world) frame, metres.
+    pub points: Vec<Point3<f64>>,
+    /// Lasers that contributed a first-return range image.
+    pub lasers_used: usize,
+    /// Of those, lasers placed with a per-pixel pose image.
+    pub with_pixel_pose: usize,
+}
+
+/// The inclinations of a laser's `height` rows, top row first.
+pub fn row_inclinations(cal: &LaserCalibration, height: usize) -> Result<Vec<f64>, ErrorKind> {
+    let mut incl = if cal.beam_inclinations.is_empty() {
+        let (lo, hi) = match (cal.beam_inclination_min, cal.beam_inclination_max) {
+            (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo < hi => (lo, hi),
+            other => {
+                return Err(ErrorKind::Invalid(format!(
+                    "laser {:?}: no beam_inclinations and an unusable [min, max] = {other:?}",
+                    cal.name
+                )))
+            }
+        };
+        (0..height).map(|k| lo + (k as f64 + 0.5) / height as f64 * (hi - lo)).collect()
+    } else {
+        if cal.beam_inclinations.len() != height {
+            return Err(ErrorKind::Invalid(format!(
+                "laser {:?}: {} beam_inclinations for a range image of {height} rows",
+                cal.name,
+                cal.beam_inclinations.len()
+            )));
+        }
+        if !cal.beam_inclinations.iter().all(|v| v.is_finite()) {
+            return Err(ErrorKind::Invalid(format!(
+                "laser {:?}: non-finite inclination",
+                cal.name
+            )));
+        }
+        cal.beam_inclinations.clone()
+    };
+    incl.reverse();
+    Ok(incl)
+}
+
+/// A rigid 4x4 from a `Transform`, checking 16 finite values and a `[0 0 0 1]` last row.
+pub fn rigid_matrix(t: Option<&Transform>, what: &str) -> Result<Matrix4<f64>, ErrorKind> {
+    let m = t
+        .and_then(Transform::matrix)
+        .ok_or_else(|| ErrorKind::Invalid(format!("{what}: missing or not 16 values")))?;
+    let mm = Matrix4::from_fn(|r, c| m[r][c]);
+    if !mm.iter().all(|v| v.is_finite()) {
+        return Err(ErrorKind::Invalid(format!("{what}: non-finite value")));
+    }
+    let last = mm.row(3);
+    if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > 1e-9 {
+        return Err(ErrorKind::Invalid(format!("{what}: last row is not [0 0 0 1]")));
+    }
+    let r: Matrix3<f64> = mm.fixed_view::<3, 3>(0, 0).into();
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if err > 1e-6 || r.determinant() <= 0.0 {
+        return Err(ErrorKind::Invalid(format!("{what}: rotation not orthonormal ({err:.2e})")));
+    }
+    Ok(mm)
+}
+
+/// Vehicle→global of one pose-image cell `[roll, pitch, yaw, x, y, z]`.
+pub fn pose_from_rpy_xyz(v: &[f32]) -> Option<Matrix4<f64>> {
+    let [roll, pitch, yaw, x, y, z] = <[f32; 6]>::try_from(v).ok()?.map(f64::from);
+    if ![roll, pitch, yaw, x, y, z].iter().all(|a| a.is_finite()) {
+        return None;
+    }
+    let (sr, cr) = roll.sin_cos();
+    let (sp, cp) = pitch.sin_cos();
+    let (sy, cy) = yaw.sin_cos();
+    let rz = Matrix3::new(cy, -sy, 0.0, sy, cy, 0.0, 0.0, 0.0, 1.0);
+    let ry = Matrix3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
+    let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, cr, -sr, 0.0, sr, cr);
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(rz * ry * rx));
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(x, y, z));
+    Some(m)
+}
+
+/// World points of every first-return range image of `frame` (calibrations from `cals`).
+/// A laser without range image contributes nothing; a malformed one is an error.
+pub fn frame_points(
+    frame: &Frame,
+    cals: &[LaserCalibration],
+    limits: &Limits,
+) -> Result<LidarPoints, ErrorKind> {
+    let mut out = LidarPoints::default();
+    for laser in &frame.lasers {
+        let Some(ri) = laser.ri_return1.as_ref() else { continue };
+        let Some(bytes) = ri.range_image_compressed.as_deref().filter(|b| !b.is_empty()) else {
+            continue;
+        };
+        let name = laser.name.unwrap_or(0);
+        let cal = cals.iter().find(|c| c.name == Some(name)).ok_or_else(|| {
+            ErrorKind::Invalid(format!("laser {name}: no LaserCalibration in the context"))
+        })?;
+        let (dims, data) = decompress_matrix_float(bytes, limits)?;
+        let [h, w, ch] = <[usize; 3]>::try_from(dims.as_slice()).map_err(|_| {
+            ErrorKind::Invalid(format!("laser {name}: range image shape {dims:?}, want [H, W, 4]"))
+        })?;
+        if ch < 1 || h == 0 || w == 0 {
+            return Err(ErrorKind::Invalid(format!("laser {name}: range image shape {dims:?}")));
+        }
+        let incl = row_inclinations(cal, h)?;
+        let ext = rigid_matrix(cal.extrinsic.as_ref(), &format!("laser {name} extrinsic"))?;
+        let pose_image = match ri.range_image_pose_compressed.as_deref() {
+            Some(b) if !b.is_empty() => {
+                let (pd, pv) = decompress_matrix_float(b, limits)?;
+                if pd != [h, w, 6] {
+                    return Err(ErrorKind::Invalid(format!(
+                        "laser {name}: pose image shape {pd:?}, want [{h}, {w}, 6]"
+                    )));
+                }
+                Some(pv)
+            }
+            _ => None,
+        };
+        let frame_pose = if pose_image.is_none() {
+            Some(rigid_matrix(frame.pose.as_ref(), "Frame.pose")?)
+        } else {
+            None
+        };
+        let er: Matrix3<f64> = ext.fixed_view::<3, 3>(0, 0).into();
+        let et: Vector3<f64> = ext.fixed_view::<3, 1>(0, 3).into();
+        let az_corr = ext[(1, 0)].atan2(ext[(0, 0)]);
+        let (sin_az, cos_az): (Vec<f64>, Vec<f64>) = (0..w)
+            .map(|j| {
+                let az = ((w - j) as f64 - 0.5) / w as f64 * 2.0 * std::f64::consts::PI
+                    - std::f64::consts::PI
+                    - az_corr;
+                az.sin_cos()
+            })
+            .unzip();
+        limits.check_items("lidar points", out.points.len() as u64 + (h * w) as u64)?;
+        out.points.reserve(h * w / 2);
+        for (i, inc) in incl.iter().enumerate() {
+            let (si, ci) = inc.sin_cos();
+            for j in 0..w {
+                let cell = i * w + j;
+                let r = f64::from(data[cell * ch]);
+                if !r.is_finite() || r <= 0.0 {
+                    continue;
+                }
+                let p_s = Vector3::new(cos_az[j] * ci * r, sin_az[j] * ci * r, si * r);
+                let p_v = er * p_s + et;
+                let pose = match (&pose_image, &frame_pose) {
+                    (Some(pv), _) => match pose_from_rpy_xyz(&pv[cell * 6..cell * 6 + 6]) {
+                        Some(m) => m,
+                        None => continue,
+                    },
+                    (None, Some(fp)) => *fp,
+                    (None, None) => continue,
+                };
+                let pr: Matrix3<f64> = pose.fixed_view::<3, 3>(0, 0).into();
+                let pt: Vector3<f64> = pose.fixed_view::<3, 1>(0, 3).into();
+                out.points.push(Point3::from(pr * p_v + pt));
+            }
+        }
+        out.lasers_used += 1;
+        out.with_pixel_pose += usize::from(pose_image.is_some());
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_and_explicit_inclinations() {
+        let cal = LaserCalibration {
+            name: Some(2),
+            beam_inclination_min: Some(-0.4),
+            beam_inclination_max: Some(0.4),
+            ..Default::default()
+        };
+        let r = row_inclinations(&cal, 4).unwrap();
+        // Cell centres -0.3, -0.1, 0.1, 0.3, top row first.
+        for (a, b) in r.iter().zip([0.3, 0.1, -0.1, -0.3]) {
+            assert!((a - b).abs() < 1e-15);
+        }
+        let cal = LaserCalibration { beam_inclinations: vec![-0.2, 0.0, 0.1], ..cal };
+        assert_eq!(row_inclinations(&cal, 3).unwrap(), vec![0.1, 0.0, -0.2]);
+        assert!(row_inclinations(&cal, 4).is_err());
+    }
+
+    #[test]
+    fn rpy_pose_is_zyx() {
+        // yaw 90 degrees: vehicle x axis -> global y axis.
+        let m = pose_from_rpy_xyz(&[0.0, 0.0, std::f32::consts::FRAC_PI_2, 1.0, 2.0, 3.0]).unwrap();
+        let p = m * nalgebra::Vector4::new(1.0, 0.0, 0.0, 1.0);
+        assert!((p - nalgebra::Vector4::new(1.0, 3.0, 3.0, 1.0)).norm() < 1e-6);
+        // pitch +90 degrees (about y): x -> -z.
+        let m = pose_from_rpy_xyz(&[0.0, std::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        let p = m * nalgebra::Vector4::new(1.0, 0.0, 0.0, 0.0);
+        assert!((p - nalgebra::Vector4::new(0.0, 0.0, -1.0, 0.0)).norm() < 1e-6);
+        assert!(pose_from_rpy_xyz(&[f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]).is_none());
+    }
+}
