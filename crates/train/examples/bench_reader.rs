@@ -5,12 +5,16 @@
 //! 1. the batch reader (two decoded images, both point grids, poses, correspondences);
 //! 2. the JPEG-decode-only bound: decoding the same two JPEG byte strings per pair;
 //!
-//! and the batch reader on all threads. Prints one JSON object.
+//! and the batch reader on all threads. Batches hold no view twice (as an epoch plan over a
+//! large dataset), so reader and bound decode the same two JPEGs per pair; the chain-order
+//! run (consecutive pairs share views, decoded once per batch) is reported separately.
+//! Prints one JSON object.
 //!
 //! Usage: bench_reader OUT_DIR [scenes] [frames] [batch] [rounds]
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::collections::BTreeSet;
 use std::io::Cursor;
 use std::path::Path;
 use std::time::Instant;
@@ -60,16 +64,22 @@ fn main() {
     let set = TrainSet::open(shards.join("manifest.json")).unwrap();
     let ids: Vec<(u64, u64)> =
         pairs.0.iter().map(|p| (set.id_of(&p.a).unwrap(), set.id_of(&p.b).unwrap())).collect();
+    // Batches as an epoch plan over a large dataset delivers them: shuffled (seeded), no view
+    // twice in one batch (greedy packing), so the reader decodes two JPEGs per pair, as the
+    // bound and the Python loader do. `chain` keeps the chain order, where consecutive pairs
+    // share views (the reader decodes a shared view once per batch).
+    let packed = pack_distinct(&shuffled(&ids, 7), batch);
+    let chain: Vec<Vec<(u64, u64)>> = ids.chunks(batch).map(<[_]>::to_vec).collect();
     let cfg = DepthTestConfig::default();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let all = rayon::ThreadPoolBuilder::new().build().unwrap();
     let mut buf = PairBatch::new(384, batch).unwrap();
     let mut checksum = 0u64;
-    let mut run_reader = |pool: &rayon::ThreadPool| {
+    let mut run_reader = |pool: &rayon::ThreadPool, batches: &[Vec<(u64, u64)>]| {
         let t = Instant::now();
         let mut n = 0usize;
         for _ in 0..rounds {
-            for chunk in ids.chunks(batch) {
+            for chunk in batches {
                 pool.install(|| set.read_pairs(chunk, &cfg, &mut buf)).unwrap();
                 checksum = checksum
                     .wrapping_add(buf.corr_depth_ok.iter().map(|&x| u64::from(x)).sum::<u64>());
@@ -78,9 +88,17 @@ fn main() {
         }
         n as f64 / t.elapsed().as_secs_f64()
     };
-    run_reader(&one); // warm-up (page cache, allocations)
-    let reader_1 = run_reader(&one);
-    let reader_all = run_reader(&all);
+    run_reader(&one, &packed); // warm-up (page cache, allocations)
+    let reader_1 = run_reader(&one, &packed);
+    let reader_chain_1 = run_reader(&one, &chain);
+    let reader_all = run_reader(&all, &packed);
+    let distinct = |bs: &[Vec<(u64, u64)>]| {
+        let views: usize = bs
+            .iter()
+            .map(|b| b.iter().flat_map(|&(a, c)| [a, c]).collect::<BTreeSet<_>>().len())
+            .sum();
+        views as f64 / bs.iter().map(Vec::len).sum::<usize>().max(1) as f64
+    };
     // JPEG-decode-only bound on the same bytes, one thread, preallocated output.
     let jpegs: Vec<Vec<u8>> = (0..set.len())
         .map(|id| set.shard_set().get(id).unwrap().field("jpeg").unwrap().stored().to_vec())
@@ -107,13 +125,50 @@ fn main() {
          \"threads_all\": {}, \"build_seconds\": {build_s:.3}, \"mean_jpeg_bytes\": {}, \
          \"reader_pairs_per_s_1thread\": {reader_1:.1}, \"jpeg_decode_only_pairs_per_s_1thread\": {decode_1:.1}, \
          \"reader_over_decode_bound\": {:.3}, \"reader_pairs_per_s_all_threads\": {reader_all:.1}, \
-         \"checksum\": {checksum}}}",
+         \"decoded_views_per_pair\": {:.3}, \"reader_pairs_per_s_1thread_chain_order\": {reader_chain_1:.1}, \
+         \"chain_order_decoded_views_per_pair\": {:.3}, \"checksum\": {checksum}}}",
         summary.views_written,
         ids.len(),
         all.current_num_threads(),
         jpeg_bytes / jpegs.len().max(1),
-        reader_1 / decode_1
+        reader_1 / decode_1,
+        distinct(&packed),
+        distinct(&chain)
     );
+}
+
+/// `v` in a seeded pseudo-random order (xorshift Fisher-Yates).
+fn shuffled(v: &[(u64, u64)], seed: u64) -> Vec<(u64, u64)> {
+    let mut out = v.to_vec();
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    for i in (1..out.len()).rev() {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        out.swap(i, (x % (i as u64 + 1)) as usize);
+    }
+    out
+}
+
+/// Greedy batches of at most `batch` pairs in which no view appears twice.
+fn pack_distinct(pairs: &[(u64, u64)], batch: usize) -> Vec<Vec<(u64, u64)>> {
+    let mut out = Vec::new();
+    let mut pending = pairs.to_vec();
+    while !pending.is_empty() {
+        let (mut used, mut b, mut rest) = (BTreeSet::new(), Vec::new(), Vec::new());
+        for p in pending {
+            if b.len() < batch && !used.contains(&p.0) && !used.contains(&p.1) {
+                used.insert(p.0);
+                used.insert(p.1);
+                b.push(p);
+            } else {
+                rest.push(p);
+            }
+        }
+        out.push(b);
+        pending = rest;
+    }
+    out
 }
 
 /// DUSt3R-style files of the same views: `<key>.jpg` (quality 95), `<key>.depth.png` (u16

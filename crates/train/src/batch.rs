@@ -1,6 +1,7 @@
 //! Batched pair reading into preallocated buffers: records are fetched (and checksum
 //! verified) in offset order, then JPEG decode, point crops and correspondences run in
-//! parallel (rayon), item i of every buffer belonging to request i.
+//! parallel (rayon), item i of every buffer belonging to request i. A view used by several
+//! pairs of one batch is decoded once and its pixels copied.
 //!
 //! All pairs of a batch share one bucket short side `s`, so every image has `512 * s` pixels
 //! and every grid `64 * s / 8` points; each view keeps its own orientation (`size1` / `size2`
@@ -200,12 +201,31 @@ impl TrainSet {
             .iter()
             .map(|&(a, b)| Ok((find(a)?, find(b)?)))
             .collect::<Result<_, TrainError>>()?;
-        items
-            .into_par_iter()
-            .zip(idx.par_iter())
-            .try_for_each_init(Vec::new, |scratch, (it, &(a, b))| {
-                fill_item(self, it, [&recs[a], &recs[b]], short, cfg, scratch)
-            })?;
+        // A view used by several slots of the batch is decoded once, into its first slot
+        // (item, side) in request order; the other slots get a copy of those pixels.
+        let mut owner: Vec<Option<(usize, usize)>> = vec![None; recs.len()];
+        let mut decode = vec![[true; 2]; pairs.len()];
+        let mut copies: Vec<((usize, usize), (usize, usize))> = Vec::new();
+        for (i, &(a, b)) in idx.iter().enumerate() {
+            for (side, r) in [(0, a), (1, b)] {
+                match owner[r] {
+                    None => owner[r] = Some((i, side)),
+                    Some(src) => {
+                        decode[i][side] = false;
+                        copies.push((src, (i, side)));
+                    }
+                }
+            }
+        }
+        items.into_par_iter().zip(idx.par_iter().zip(decode.par_iter())).try_for_each_init(
+            Vec::new,
+            |scratch, (it, (&(a, b), dec))| {
+                fill_item(self, it, [&recs[a], &recs[b]], *dec, short, cfg, scratch)
+            },
+        )?;
+        for (src, dst) in copies {
+            copy_rgb(out, px, src, dst);
+        }
         for (i, &(a, b)) in pairs.iter().enumerate() {
             out.ids[2 * i] = a;
             out.ids[2 * i + 1] = b;
@@ -215,10 +235,24 @@ impl TrainSet {
     }
 }
 
+/// Copy the RGB slot `src` (item, side 0 = view 1 / 1 = view 2) to slot `dst`.
+fn copy_rgb(out: &mut PairBatch, px: usize, src: (usize, usize), dst: (usize, usize)) {
+    let (s, d) = (src.0 * px..(src.0 + 1) * px, dst.0 * px);
+    match (src.1, dst.1) {
+        (0, 0) => out.rgb1.copy_within(s, d),
+        (1, 1) => out.rgb2.copy_within(s, d),
+        (0, _) => out.rgb2[d..d + px].copy_from_slice(&out.rgb1[s]),
+        _ => out.rgb1[d..d + px].copy_from_slice(&out.rgb2[s]),
+    }
+}
+
+/// Fill one item; `decode[j] = false` leaves view j's pixels to [`copy_rgb`].
+#[allow(clippy::too_many_arguments)]
 fn fill_item(
     set: &TrainSet,
     it: Item<'_>,
     views: [&(Record<'_>, ViewInfo, &std::path::Path); 2],
+    decode: [bool; 2],
     short: usize,
     cfg: &DepthTestConfig,
     scratch: &mut Vec<u8>,
@@ -248,7 +282,9 @@ fn fill_item(
     {
         let (rec, info, shard) = views[j];
         let crop = info.crop(short)?;
-        decode_crop(rec, shard, info, &crop, rgb, scratch)?;
+        if decode[j] {
+            decode_crop(rec, shard, info, &crop, rgb, scratch)?;
+        }
         size[0] = crop.width as u32;
         size[1] = crop.height as u32;
         if info.has_depth {

@@ -241,6 +241,11 @@ fn batch_reader_equals_single_pair_reads() {
         .rev()
         .map(|p| (set.id_of(&p.a).unwrap(), set.id_of(&p.b).unwrap()))
         .collect();
+    // Views shared between pairs are decoded once per batch and copied: chain pairs share
+    // views; add a repeated and a swapped pair so that copies go in every direction.
+    let mut pairs = pairs;
+    let (a, b) = pairs[0];
+    pairs.extend([(b, a), (a, b)]);
     for short in [384, 256, 160] {
         let mut batch = PairBatch::new(short, pairs.len() + 1).unwrap();
         set.read_pairs(&pairs, &cfg, &mut batch).unwrap();
