@@ -252,7 +252,7 @@ fn raster_zbuffer_nearest_wins_and_near_clipping() {
     let a = render_depth(&verts, &[[0, 1, 2], [3, 4, 5]], &c).unwrap();
     let b = render_depth(&verts, &[[3, 4, 5], [0, 1, 2]], &c).unwrap();
     assert_eq!(a, b, "order-independent");
-    assert!(a.iter().any(|&z| z == 2.0));
+    assert!(a.contains(&2.0));
     assert!(a.iter().all(|&z| z == 0.0 || z == 2.0), "the nearer triangle hides the far one");
     // A floor triangle reaching behind the camera: clipped at znear, exact in front.
     let floor = [[-5.0, 1.0, -3.0], [5.0, 1.0, -3.0], [0.0, 1.0, 30.0]];

@@ -1,37 +1,46 @@
-//! ScanNet++ iPhone data after the toolkit's extraction (`prepare_iphone_data.py`):
-//! `<root>/data/<scene_id>/iphone/{rgb/*.jpg, rgb_masks/*.png, depth/*.png, colmap/}`
-//! (datasets.md §2.1-2.5).
+//! ScanNet++ raw release (datasets.md §2.1-2.5): per scene `<root>/data/<scene_id>/`, the
+//! iPhone stream (`iphone/{rgb, rgb_masks, depth.bin | depth, colmap}`, after the toolkit's
+//! `prepare_iphone_data.py` RGB extraction; [`iphone`]) and the DSLR stream
+//! (`dslr/{resized_images, resized_anon_masks, colmap}` with depth rendered from
+//! `scans/mesh_aligned_0.05.ply`; [`dslr`]).
 //!
-//! Scenes are the `<scene_id>`s with an `iphone/colmap/` model; frames are the model's
-//! images sorted by name (a v2 `iphone/` or `video/` name prefix is stripped), with the file
-//! stem as id. Intrinsics: COLMAP `PINHOLE`/`SIMPLE_PINHOLE`, or `OPENCV` whose four
-//! distortion coefficients are all 0, converted from COLMAP's pixel-edge principal point by
-//! `geloc_core::convert::colmap` (the DUSt3R +0.5 px bug is not copied: DUSt3R stores COLMAP
-//! intrinsics and its loader uses them as OpenCV ones). Pose from `images.txt`. Depth:
-//! `depth/<stem>.png` in millimetres (0 = invalid), zeroed where the anonymisation mask
-//! `rgb_masks/<stem>.png` is below 255 (as DUSt3R does).
+//! Scenes are the `<scene_id>`s with an `iphone/colmap/` or a `dslr/colmap/` model. A scene's
+//! frames are the images of both models (a v2 `iphone/` or `video/` name prefix is stripped),
+//! with the file stem as id (`DSC01234`, `frame_000120`), in byte order of the ids (all DSLR
+//! frames, then all iPhone frames): one view-store scene holds both devices, as DUSt3R mixes
+//! them in its ScanNet++ scenes. Poses from `images.txt` (world-to-camera). All intrinsics
+//! are delivered in the pixel-centre convention (COLMAP's +0.5 is removed; DUSt3R's processed
+//! ScanNet++ intrinsics keep it and its loaders read them as OpenCV, the upstream bug not
+//! copied). Metric.
 //!
-//! Not implemented (frame skips with a reason, never silent): cameras with non-zero
-//! distortion (`distorted_camera`: undistortion is not implemented), depth whose size differs
-//! from the RGB (`depth_size_mismatch`: real iPhone RGB is 1920x1440 and depth 256x192; the
-//! resize is not implemented), `depth.bin`, and the DSLR data.
+//! Not implemented (frame skips with a reason, never silent): iPhone cameras with non-zero
+//! `OPENCV` distortion (`distorted_camera`).
+
+mod dslr;
+mod iphone;
 
 use std::path::Path;
 
-use geloc_core::convert::colmap::{pinhole_intrinsics, world_from_cam};
+pub use dslr::{mesh_path, ZFAR, ZNEAR};
+pub use iphone::{nearest_resize, video_frame_index};
 
-use super::common::{
-    apply_mask, depth_png16, found_scenes, load_rgb, scene_ref, send_frames, subdirs, Fault,
-};
-use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
-use crate::formats::colmap::{read_model, Camera, CameraModel, Image};
+use super::common::{found_scenes, scene_ref, send_frames, subdirs};
+use crate::adapter::{Adapter, AdapterError, SceneRef, Sink};
+use crate::formats::colmap::{read_model, Image, Model};
 use crate::limits::Limits;
 
-/// The ScanNet++ (iPhone) adapter.
+/// The ScanNet++ adapter (iPhone and DSLR).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ScannetPp;
 
 const NAME: &str = "scannetpp";
+
+/// Which device a frame comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Device {
+    Dslr,
+    Iphone,
+}
 
 impl Adapter for ScannetPp {
     fn name(&self) -> &'static str {
@@ -39,7 +48,8 @@ impl Adapter for ScannetPp {
     }
 
     fn description(&self) -> &'static str {
-        "ScanNet++ iPhone (extracted rgb/, depth/ mm PNG, rgb_masks/, COLMAP model; metric)"
+        "ScanNet++ iPhone (rgb/, rgb_masks/, depth.bin or depth/ mm PNG, COLMAP) and DSLR \
+         (fisheye undistorted, anon masks, depth rendered from the scan mesh); metric"
     }
 
     fn metric(&self) -> bool {
@@ -55,12 +65,14 @@ impl Adapter for ScannetPp {
         let mut scenes = Vec::new();
         if data.is_dir() {
             for (sid, dir) in subdirs(&data)? {
-                if dir.join("iphone").join("colmap").is_dir() {
+                if dir.join("iphone").join("colmap").is_dir()
+                    || dir.join("dslr").join("colmap").is_dir()
+                {
                     scenes.push(scene_ref(NAME, root, sid));
                 }
             }
         }
-        found_scenes(NAME, root, scenes, "no data/<scene_id>/iphone/colmap directories")
+        found_scenes(NAME, root, scenes, "no data/<scene_id>/{iphone,dslr}/colmap directories")
     }
 
     fn read_scene(
@@ -69,101 +81,56 @@ impl Adapter for ScannetPp {
         limits: &Limits,
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
-        let idir = scene.root.join("data").join(&scene.name).join("iphone");
-        let mdir = idir.join("colmap");
-        if !mdir.is_dir() {
+        let sdir = scene.root.join("data").join(&scene.name);
+        let idir = sdir.join("iphone");
+        let ddir = sdir.join("dslr");
+        let (imodel, dmodel) = (idir.join("colmap"), ddir.join("colmap"));
+        if !imodel.is_dir() && !dmodel.is_dir() {
             return Err(AdapterError::Missing {
-                path: mdir,
-                what: "ScanNet++ iPhone COLMAP model",
+                path: imodel,
+                what: "ScanNet++ iPhone or DSLR COLMAP model",
             });
         }
-        let model = read_model(&mdir, limits)?;
-        let mut images: Vec<(String, &Image)> = model
-            .images
-            .values()
-            .map(|im| {
+        let imodel = if imodel.is_dir() { Some(read_model(&imodel, limits)?) } else { None };
+        let dmodel = if dmodel.is_dir() { Some(read_model(&dmodel, limits)?) } else { None };
+        let mut frames: Vec<(String, (Device, String, &Image))> = Vec::new();
+        for (dev, model) in [(Device::Dslr, &dmodel), (Device::Iphone, &imodel)] {
+            for im in model.iter().flat_map(|m| m.images.values()) {
                 let n = im.name.trim_start_matches("iphone/").trim_start_matches("video/");
-                (n.to_owned(), im)
-            })
+                let stem = Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or(n);
+                frames.push((stem.to_owned(), (dev, n.to_owned(), im)));
+            }
+        }
+        frames.sort_by(|a, b| a.0.cmp(&b.0));
+        let wanted: Vec<usize> = frames
+            .iter()
+            .filter(|f| f.1 .0 == Device::Iphone)
+            .filter_map(|f| video_frame_index(&f.0))
             .collect();
-        images.sort_by(|a, b| a.0.cmp(&b.0));
-        let frames = images.into_iter().map(|(name, im)| {
-            let stem = Path::new(&name).file_stem().and_then(|s| s.to_str()).map(str::to_owned);
-            (stem.unwrap_or_else(|| name.clone()), (name, im))
-        });
-        send_frames(&scene.name, frames, sink, |stem, (name, im)| {
-            let cam = model.cameras.get(&im.camera_id);
-            frame_view(scene, &idir, &mdir, &name, stem, im, cam, limits)
+        let bin =
+            if imodel.is_some() { iphone::load_depth_bin(&idir, &wanted, limits) } else { None };
+        let mut dslr = dmodel.as_ref().map(|_| dslr::DslrReader::new(scene, &sdir, limits));
+        let cam = |m: &Option<Model>, im: &Image| {
+            m.as_ref().and_then(|m| m.cameras.get(&im.camera_id)).cloned()
+        };
+        send_frames(&scene.name, frames, sink, |stem, (dev, name, im)| match dev {
+            Device::Iphone => {
+                let c = cam(&imodel, im);
+                iphone::iphone_view(scene, &idir, &name, stem, im, c.as_ref(), bin.as_ref(), limits)
+            }
+            Device::Dslr => {
+                let c = cam(&dmodel, im);
+                match dslr.as_mut() {
+                    Some(r) => r.view(&name, stem, im, c.as_ref(), limits),
+                    None => unreachable_dslr(&ddir),
+                }
+            }
         });
         Ok(())
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn frame_view(
-    scene: &SceneRef,
-    idir: &Path,
-    mdir: &Path,
-    name: &str,
-    stem: &str,
-    im: &Image,
-    cam: Option<&Camera>,
-    limits: &Limits,
-) -> Result<RawView, Fault> {
-    let img_path = idir.join("rgb").join(name);
-    let (rgb, w, h) = load_rgb(&img_path, limits)?;
-    let cams_file = mdir.join("cameras.*");
-    let cam = cam.ok_or_else(|| {
-        Fault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
-    })?;
-    let (model, params): (&str, &[f64]) = match (cam.model, cam.params.as_slice()) {
-        (CameraModel::OpenCv, [_, _, _, _, dist @ ..]) => {
-            if dist.iter().any(|d| *d != 0.0) {
-                return Err(Fault::new(
-                    &cams_file,
-                    "distorted_camera",
-                    format!("OPENCV distortion {dist:?}: undistortion is not implemented"),
-                ));
-            }
-            ("PINHOLE", &cam.params[..4])
-        }
-        _ => (cam.model.name(), &cam.params),
-    };
-    let k = pinhole_intrinsics(model, params)
-        .map_err(|e| Fault::new(&cams_file, "invalid_intrinsics", e))?;
-    if (cam.width, cam.height) != (u64::from(w), u64::from(h)) {
-        return Err(Fault::new(
-            &cams_file,
-            "size_mismatch",
-            format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
-        ));
-    }
-    let pose = world_from_cam(im.qvec, im.tvec)
-        .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
-    let dpath = idir.join("depth").join(format!("{stem}.png"));
-    let depth = if dpath.is_file() {
-        let mut d = depth_png16(&dpath, (w, h), 1e-3, limits)?;
-        let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
-        if mpath.is_file() {
-            apply_mask(&mut d, &mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits)?;
-        }
-        Some(d)
-    } else {
-        None
-    };
-    Ok(RawView {
-        dataset: NAME,
-        scene: scene.name.clone(),
-        frame_id: stem.to_owned(),
-        rgb,
-        width: w,
-        height: h,
-        depth_source: if depth.is_some() { DepthSource::Dataset } else { DepthSource::None },
-        depth,
-        intrinsics: k,
-        world_from_cam: pose,
-        metric: true,
-        has_depth: true,
-        source: img_path,
-    })
+/// DSLR frames exist only when the DSLR model was read (kept as an error, never a panic).
+fn unreachable_dslr(ddir: &Path) -> Result<crate::adapter::RawView, super::common::Fault> {
+    Err(super::common::Fault::new(ddir, "missing_model", "DSLR model not loaded"))
 }

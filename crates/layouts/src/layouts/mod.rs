@@ -9,6 +9,8 @@ pub mod habitat;
 pub mod megadepth;
 pub mod realestate10k;
 pub mod scannetpp;
+pub mod scannetpp_depth_bin;
+pub mod scannetpp_dslr;
 pub mod staticthings3d;
 pub mod waymo;
 pub(crate) mod waymo_pb;
