@@ -428,8 +428,16 @@ fn bad_input() {
 }
 
 #[test]
-fn registered() {
+fn registered_with_manifest() {
     let r = geloc_ingest::Registry::builtin();
-    assert!(r.get("waymo").is_some());
+    let ad = r.get("waymo").unwrap();
     assert!(geloc_layouts::get("waymo").is_some());
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../manifests/waymo.toml");
+    let m = geloc_ingest::manifest::DatasetManifest::load(&p).unwrap().manifest;
+    assert_eq!(m.name, "waymo");
+    assert_eq!((m.metric, m.has_depth), (Some(ad.metric()), Some(ad.has_depth())));
+    assert_eq!(m.split_of(&writer::scene_id(0)), "train");
+    assert_eq!(m.split_of("validation/segment-1_with_camera_labels"), "val");
+    assert_eq!(m.split_of("testing/segment-1_with_camera_labels"), "test");
+    assert!(m.selects(&writer::scene_id(1)) && !m.selects("validation/segment-1"));
 }
