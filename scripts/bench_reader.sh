@@ -34,4 +34,9 @@ out["rust_over_python_per_core"] = round(r["reader_pairs_per_s_1thread"] / p["py
 print(json.dumps(out, indent=2))
 print(f"reader / JPEG-decode bound: {r['reader_over_decode_bound']:.3f} (target >= 0.8)")
 print(f"reader / Python DUSt3R-style loader, per core: {out['rust_over_python_per_core']:.1f}x (target >= 10)")
+print(f"decoded views per pair: {r['decoded_views_per_pair']:.2f} (batches of distinct views); "
+      f"chain order ({r['chain_order_decoded_views_per_pair']:.2f} decodes per pair): "
+      f"{r['reader_pairs_per_s_1thread_chain_order']:.1f} pairs/s")
+print(f"diagnostic: PIL (libjpeg-turbo) decode-only {p['pil_jpeg_decode_only_pairs_per_s_1core']:.1f} pairs/s "
+      f"vs the Rust decode-only bound {r['jpeg_decode_only_pairs_per_s_1thread']:.1f} pairs/s on the same JPEGs")
 PY

@@ -113,7 +113,17 @@ def main():
             total += int(ok.sum()) + int(c12[0, 0] > 2)
     dt = time.perf_counter() - t
     n = len(pairs) * rounds
-    print(json.dumps({"python_pairs": n, "python_pairs_per_s_1core": round(n / dt, 2), "checksum": total}))
+    # Diagnostic, not the baseline: PIL (libjpeg-turbo) decoding only the two JPEGs of each
+    # pair, to compare its decoder with the Rust reader's on the same files.
+    t = time.perf_counter()
+    for _ in range(rounds):
+        for a, b in pairs:
+            for stem in (a, b):
+                with open(os.path.join(d, stem + ".jpg"), "rb") as f:
+                    total += int(np.asarray(Image.open(f).convert("RGB"))[100, 100, 0])
+    pil = n / (time.perf_counter() - t)
+    print(json.dumps({"python_pairs": n, "python_pairs_per_s_1core": round(n / dt, 2),
+                      "pil_jpeg_decode_only_pairs_per_s_1core": round(pil, 2), "checksum": total}))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,244 @@
+#!/usr/bin/env bash
+# Python-package benchmark (issue 9), on the synthetic 512x384 data of scripts/bench_reader.sh:
+#   1. pairs per second per process delivered to Python (two images, both point grids, poses,
+#      correspondences): geloc.Reader.read_pairs batches and PairDataset + collate (DUSt3R
+#      view dicts, float images), one rayon thread, vs the Rust batch reader on one thread
+#      (target >= 0.9x) and vs the DUSt3R-style per-pair Python loader (target >= 10x);
+#   2. resident memory growth of DataLoader-like worker processes (fork) over an epoch
+#      (target < 50 MB);
+#   3. weighted RANSAC: a batch of 64 problems from Python vs a loop of 64 single calls vs
+#      PoseLib called from Python on the same problems (no weights or prior: PoseLib has none).
+# Usage: scripts/bench_python.sh [scenes] [frames] [batch] [rounds]
+# Env: BENCH_DIR (default: a temp dir), BENCH_VENV (PIL venv of bench_reader.sh),
+#      POSELIB_VENV (default ~/.cache/geloc/venv-bench, created with poselib if needed),
+#      CARGO_TARGET_DIR as usual. Builds the geloc package in release into ~/.cache/geloc/venv.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SCENES=${1:-4}
+FRAMES=${2:-16}
+BATCH=${3:-32}
+ROUNDS=${4:-3}
+DIR=${BENCH_DIR:-$(mktemp -d)}
+VENV=${BENCH_VENV:-$HOME/.cache/geloc/venv-bench-reader}
+PLVENV=${POSELIB_VENV:-$HOME/.cache/geloc/venv-bench}
+GVENV="$HOME/.cache/geloc/venv"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
+
+if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import numpy, PIL" 2>/dev/null; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet numpy pillow
+fi
+if [ ! -x "$PLVENV/bin/python" ] || ! "$PLVENV/bin/python" -c "import numpy, poselib" 2>/dev/null; then
+    python3 -m venv "$PLVENV"
+    "$PLVENV/bin/pip" install --quiet numpy poselib
+fi
+GELOC_PY_PROFILE=release bash scripts/py_env.sh
+
+cargo build --release -p geloc-train --example bench_reader
+BIN="$CARGO_TARGET_DIR/release/examples/bench_reader"
+RUST_JSON=$("$BIN" "$DIR" "$SCENES" "$FRAMES" "$BATCH" "$ROUNDS")
+ONE="OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 RAYON_NUM_THREADS=1"
+DUST_JSON=$(env $ONE "$VENV/bin/python" scripts/bench_reader/dust3r_loader.py "$DIR/dust3r" 1000000 1)
+
+# geloc from Python, one rayon thread (per process), on the shards bench_reader built.
+GELOC_JSON=$(env $ONE "$GVENV/bin/python" - "$DIR" "$BATCH" "$ROUNDS" <<'PY'
+import json, multiprocessing as mp, os, sys, time
+import numpy as np
+import geloc
+
+d, batch, rounds = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+manifest = os.path.join(d, "shards", "manifest.json")
+stems = json.load(open(os.path.join(d, "dust3r", "pairs.json")))
+keys = [(a.replace("__", "/"), b.replace("__", "/")) for a, b in stems]
+reader = geloc.Reader(manifest)
+ids = [(reader.find(a), reader.find(b)) for a, b in keys]
+rng = np.random.default_rng(7)
+order = [ids[i] for i in rng.permutation(len(ids))]
+batches, pending = [], order
+while pending:  # no view twice in a batch, as bench_reader (two decodes per pair)
+    used, b, rest = set(), [], []
+    for p in pending:
+        if len(b) < batch and p[0] not in used and p[1] not in used:
+            used.update(p); b.append(p)
+        else:
+            rest.append(p)
+    batches.append(b); pending = rest
+
+def rate(fn):
+    fn()  # warm-up
+    t, n = time.perf_counter(), 0
+    for _ in range(rounds):
+        n += fn()
+    return n / (time.perf_counter() - t)
+
+def read_batches():
+    n = 0
+    for b in batches:
+        out = reader.read_pairs(b, 384)
+        n += out["corr_depth_ok"].shape[0]
+    return n
+
+class Pairs:
+    """The bench's pair list as the plan interface PairDataset uses."""
+    buckets = [384]
+    def __init__(self, keys): self.keys = keys
+    def __len__(self): return len(self.keys)
+    def pair_keys(self, i):
+        a, b = self.keys[i]
+        ds, scene, _ = a.split("/", 2)
+        return ds, scene, a, b
+
+pair_index = {p: i for i, p in enumerate(ids)}
+ds = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys))
+
+def dataset_batches():
+    n = 0
+    for b in batches:
+        v1, v2 = geloc.collate([ds[(pair_index[p], 384)] for p in b])
+        n += v1["img"].shape[0]
+    return n
+
+def rss_mb():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+
+def worker(args):
+    w, workers, epochs = args
+    mine = [b for i, b in enumerate(batches) if i % workers == w]
+    local = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys))
+    first = None
+    for e in range(epochs):
+        for j, b in enumerate(mine):
+            geloc.collate([local[(pair_index[p], 384)] for p in b])
+            if first is None:
+                first = rss_mb()
+    return first, rss_mb()
+
+out = {
+    "py_reader_batches_pairs_per_s_1thread": round(rate(read_batches), 1),
+    "py_dataset_collate_pairs_per_s_1thread": round(rate(dataset_batches), 1),
+}
+_ = ds[(0, 384)]  # the parent has opened its maps, as a trainer would
+with mp.get_context("fork").Pool(2) as pool:
+    res = pool.map(worker, [(w, 2, rounds) for w in range(2)])
+out["worker_rss_first_batch_mb"] = [round(a, 1) for a, _ in res]
+out["worker_rss_end_mb"] = [round(b, 1) for _, b in res]
+out["worker_rss_growth_mb_max"] = round(max(b - a for a, b in res), 1)
+out["worker_epochs"] = rounds
+
+# Weighted RANSAC: 64 problems of the PnP benchmark's kind (1500 correspondences, 30 %
+# outliers, informative weights, a prior a few degrees off).
+def rotation(axis, deg):
+    a = np.deg2rad(deg); x, y, z = np.asarray(axis, float) / np.linalg.norm(axis)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c + x*x*(1-c), x*y*(1-c) - z*s, x*z*(1-c) + y*s],
+                     [y*x*(1-c) + z*s, c + y*y*(1-c), y*z*(1-c) - x*s],
+                     [z*x*(1-c) - y*s, z*y*(1-c) + x*s, c + z*z*(1-c)]])
+K = np.array([[450.0, 0, 255.5], [0, 450.0, 191.5], [0, 0, 1]])
+probs = []
+for i in range(64):
+    r = np.random.default_rng(1000 + i)
+    R = rotation(r.normal(size=3), r.uniform(5, 30)); t = r.normal(size=3) * 0.5
+    n = 1500
+    X = np.column_stack([r.uniform(-3, 3, n), r.uniform(-2, 2, n), r.uniform(4, 12, n)])
+    x2 = X @ R.T + t
+    px = x2[:, :2] / x2[:, 2:] * 450.0 + [255.5, 191.5] + r.normal(0, 0.5, (n, 2))
+    bad = r.random(n) < 0.3
+    px[bad] = r.uniform([0, 0], [512, 384], (bad.sum(), 2))
+    logit = np.where(bad, -1.0, 1.0) + r.normal(0, 1, n)
+    w = np.exp(logit); w /= w.sum()
+    P = np.eye(4); P[:3, :3] = rotation(r.normal(size=3), 3.0) @ R; P[:3, 3] = t + r.normal(0, 0.05, 3)
+    probs.append((X, px, w, P))
+np.savez(os.path.join(d, "pnp64.npz"), X=np.stack([p[0] for p in probs]),
+         px=np.stack([p[1] for p in probs]), w=np.stack([p[2] for p in probs]),
+         P=np.stack([p[3] for p in probs]), K=K)
+for mode in ("paper", "robust"):
+    args = ([p[0] for p in probs], [p[1] for p in probs], [K] * 64, [p[2] for p in probs],
+            [p[3] for p in probs])
+    geloc.weighted_ransac_pnp(*args, mode=mode, seed=1)
+    t = time.perf_counter()
+    for _ in range(rounds):
+        res = geloc.weighted_ransac_pnp(*args, mode=mode, seed=1)
+    batch_s = (time.perf_counter() - t) / rounds
+    t = time.perf_counter()
+    for _ in range(rounds):
+        single = [geloc.weighted_ransac_pnp(p[0], p[1], K, p[2], p[3], mode=mode,
+                                            seed=geloc.problem_seed(1, i))
+                  for i, p in enumerate(probs)]
+    loop_s = (time.perf_counter() - t) / rounds
+    assert all(np.array_equal(a.pose, b.pose) for a, b in zip(res, single))
+    out[f"ransac_{mode}_batch64_ms_1thread"] = round(batch_s * 1e3, 2)
+    out[f"ransac_{mode}_loop64_ms"] = round(loop_s * 1e3, 2)
+    out[f"ransac_{mode}_solved"] = sum(r.success for r in res)
+print(json.dumps(out))
+PY
+)
+
+# The batches again with all cores (rayon default), for scale.
+GELOC_ALL_JSON=$("$GVENV/bin/python" - "$DIR" <<'PY'
+import json, os, sys, time
+import numpy as np
+import geloc
+z = np.load(os.path.join(sys.argv[1], "pnp64.npz"))
+args = (list(z["X"]), list(z["px"]), [z["K"]] * 64, list(z["w"]), list(z["P"]))
+out = {}
+for mode in ("paper", "robust"):
+    geloc.weighted_ransac_pnp(*args, mode=mode, seed=1)
+    t = time.perf_counter()
+    geloc.weighted_ransac_pnp(*args, mode=mode, seed=1)
+    out[f"ransac_{mode}_batch64_ms_all_threads"] = round((time.perf_counter() - t) * 1e3, 2)
+print(json.dumps(out))
+PY
+)
+
+PL_JSON=$(env $ONE "$PLVENV/bin/python" - "$DIR" <<'PY'
+import json, os, sys, time
+import numpy as np
+import poselib
+z = np.load(os.path.join(sys.argv[1], "pnp64.npz"))
+X, px, K = z["X"], z["px"], z["K"]
+cam = {"model": "PINHOLE", "width": 512, "height": 384,
+       "params": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]}
+assert "max_reproj_error" in poselib.RansacOptions()
+out = {}
+for name, opt in (("fixed50", {"max_reproj_error": 2.0, "max_iterations": 50, "min_iterations": 50}),
+                  ("default", {"max_reproj_error": 2.0})):
+    t = time.perf_counter()
+    for i in range(64):
+        opt["seed"] = i
+        poselib.estimate_absolute_pose(px[i], X[i], cam, opt, {})
+    out[f"poselib_{name}_loop64_ms"] = round((time.perf_counter() - t) * 1e3, 2)
+out["poselib_version"] = poselib.__version__
+print(json.dumps(out))
+PY
+)
+
+"$GVENV/bin/python" - "$RUST_JSON" "$DUST_JSON" "$GELOC_JSON" "$GELOC_ALL_JSON" "$PL_JSON" <<'PY'
+import json, sys
+r, d, g, ga, pl = (json.loads(a) for a in sys.argv[1:6])
+out = {**r, **d, **g, **ga, **pl}
+rust = r["reader_pairs_per_s_1thread"]
+dust = d["python_pairs_per_s_1core"]
+print(json.dumps(out, indent=2))
+rows = [
+    ("Rust batch reader (1 thread)", rust, "", ""),
+    ("geloc.Reader.read_pairs from Python (1 thread)", g["py_reader_batches_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
+    ("geloc.PairDataset + collate (DUSt3R dicts, 1 thread)", g["py_dataset_collate_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
+    ("DUSt3R-style Python loader (PIL + numpy, 1 core)", dust, "", ""),
+]
+print("\n| path (512x384 pairs) | pairs/s/process | / Rust reader | target | / DUSt3R loader | target |")
+print("|---|---|---|---|---|---|")
+for name, v, t1, t2 in rows:
+    print(f"| {name} | {v:.1f} | {v / rust:.2f}x | {t1} | {v / dust:.1f}x | {t2} |")
+print(f"\nworker RSS growth over {g['worker_epochs']} epochs (2 fork workers): "
+      f"max {g['worker_rss_growth_mb_max']} MB (target < 50); first batch {g['worker_rss_first_batch_mb']} MB, "
+      f"end {g['worker_rss_end_mb']} MB")
+print("\n| weighted RANSAC, 64 problems x 1500 corr. | ms |")
+print("|---|---|")
+for k in ("ransac_paper_batch64_ms_1thread", "ransac_paper_loop64_ms", "ransac_robust_batch64_ms_1thread",
+          "ransac_robust_loop64_ms", "ransac_paper_batch64_ms_all_threads",
+          "ransac_robust_batch64_ms_all_threads",
+          "poselib_fixed50_loop64_ms", "poselib_default_loop64_ms"):
+    print(f"| {k} | {out[k]} |")
+PY
