@@ -107,13 +107,14 @@ def worker(args):
     w, workers, epochs = args
     mine = [b for i, b in enumerate(batches) if i % workers == w]
     local = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys))
-    first = None
+    first, ends = None, []
     for e in range(epochs):
         for j, b in enumerate(mine):
             geloc.collate([local[(pair_index[p], 384)] for p in b])
             if first is None:
                 first = rss_mb()
-    return first, rss_mb()
+        ends.append(rss_mb())
+    return first, ends
 
 out = {
     "py_reader_batches_pairs_per_s_1thread": round(rate(read_batches), 1),
@@ -123,8 +124,9 @@ _ = ds[(0, 384)]  # the parent has opened its maps, as a trainer would
 with mp.get_context("fork").Pool(2) as pool:
     res = pool.map(worker, [(w, 2, rounds) for w in range(2)])
 out["worker_rss_first_batch_mb"] = [round(a, 1) for a, _ in res]
-out["worker_rss_end_mb"] = [round(b, 1) for _, b in res]
-out["worker_rss_growth_mb_max"] = round(max(b - a for a, b in res), 1)
+out["worker_rss_epoch_end_mb"] = [[round(x, 1) for x in e] for _, e in res]
+out["worker_rss_growth_mb_max"] = round(max(e[-1] - a for a, e in res), 1)
+out["worker_rss_growth_after_epoch1_mb_max"] = round(max(e[-1] - e[0] for _, e in res), 1)
 out["worker_epochs"] = rounds
 
 # Weighted RANSAC: 64 problems of the PnP benchmark's kind (1500 correspondences, 30 %
@@ -232,8 +234,9 @@ print("|---|---|---|---|---|---|")
 for name, v, t1, t2 in rows:
     print(f"| {name} | {v:.1f} | {v / rust:.2f}x | {t1} | {v / dust:.1f}x | {t2} |")
 print(f"\nworker RSS growth over {g['worker_epochs']} epochs (2 fork workers): "
-      f"max {g['worker_rss_growth_mb_max']} MB (target < 50); first batch {g['worker_rss_first_batch_mb']} MB, "
-      f"end {g['worker_rss_end_mb']} MB")
+      f"max {g['worker_rss_growth_mb_max']} MB from the first batch (target < 50), "
+      f"{g['worker_rss_growth_after_epoch1_mb_max']} MB after epoch 1; first batch "
+      f"{g['worker_rss_first_batch_mb']} MB, per-epoch ends {g['worker_rss_epoch_end_mb']} MB")
 print("\n| weighted RANSAC, 64 problems x 1500 corr. | ms |")
 print("|---|---|")
 for k in ("ransac_paper_batch64_ms_1thread", "ransac_paper_loop64_ms", "ransac_robust_batch64_ms_1thread",
