@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
+use geloc_core::Partition;
 use geloc_train::pair_table::TablePairs;
 use geloc_train::store_source::StoreViews;
 use geloc_train::{build, BuildOptions, CoverPolicy, PointsDType};
@@ -19,7 +20,9 @@ cover the largest bucket it serves (one JPEG), its stride-8 camera-frame points,
 world_from_cam, ids and flags. Every bucket is a grid-aligned crop of that image. Views whose
 aspect ratio does not match a bucket are cover-and-cropped (default) or, with
 --policy not-served:F, not served when more than fraction F of the covered area would be
-cropped. --partition i/N builds only the scenes with xxh3(dataset/scene) % N == i. A rerun
+cropped. --partition i/N builds only the scenes with xxh3(dataset/scene) % N == i into its
+own --out (plus partition.json); `geloc merge build --out SHARDS PART...` (same
+--shard-bytes) combines them byte-identically to a single build (docs/SCALE.md). A rerun
 after an interruption keeps the completed shards and continues.
 
 Exit codes: 0 ok, 2 bad usage or bad input.";
@@ -46,9 +49,10 @@ pub struct BuildArgs {
     /// Output shard set directory.
     #[arg(long)]
     out: PathBuf,
-    /// Build partition i of N (by scene).
-    #[arg(long, default_value = "0/1")]
-    partition: String,
+    /// Build partition i of N (by scene; see docs/SCALE.md).
+    #[arg(long, default_value = "0/1", value_parser = super::partition::parse,
+          long_help = super::partition::HELP)]
+    partition: Partition,
     /// Aspect-ratio policy: cover-and-crop or not-served:F (F = largest cropped fraction).
     #[arg(long, default_value = "cover-and-crop")]
     policy: String,
@@ -61,18 +65,6 @@ pub struct BuildArgs {
     /// Target shard size in bytes.
     #[arg(long, default_value_t = 256 << 20)]
     shard_bytes: u64,
-}
-
-fn parse_partition(s: &str) -> anyhow::Result<(u64, u64)> {
-    let (i, n) = s.split_once('/').with_context(|| format!("--partition {s:?}: expected i/N"))?;
-    let (i, n): (u64, u64) = (
-        i.trim().parse().with_context(|| format!("--partition {s:?}: bad i"))?,
-        n.trim().parse().with_context(|| format!("--partition {s:?}: bad N"))?,
-    );
-    if n == 0 || i >= n {
-        bail!("--partition {s:?}: need 0 <= i < N");
-    }
-    Ok((i, n))
 }
 
 fn parse_policy(s: &str) -> anyhow::Result<CoverPolicy> {
@@ -98,12 +90,14 @@ pub fn run(args: BuildArgs) -> anyhow::Result<ExitCode> {
             PointsArg::F16 => PointsDType::F16,
         },
         jpeg_quality: args.jpeg_quality,
-        partition: parse_partition(&args.partition)?,
+        partition: (args.partition.index(), args.partition.count()),
         ..BuildOptions::default()
     };
     opts.set.target_shard_bytes = args.shard_bytes;
     let views = StoreViews::open(&args.store).context("opening the view stores")?;
     let pairs = TablePairs::new(&args.pairs);
+    // The marker first: a committed partition output always says which partition it is.
+    super::partition::write_marker(&args.out, "build", args.partition)?;
     let s = build(&views, &pairs, &args.out, &opts)
         .with_context(|| format!("building training shards in {}", args.out.display()))?;
     eprintln!(
@@ -126,9 +120,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn partitions_and_policies_parse() {
-        assert_eq!(parse_partition("2/4").unwrap(), (2, 4));
-        assert!(parse_partition("4/4").is_err() && parse_partition("1").is_err());
+    fn policies_parse() {
         assert_eq!(parse_policy("cover-and-crop").unwrap(), CoverPolicy::CoverAndCrop);
         assert_eq!(
             parse_policy("not-served:0.25").unwrap(),

@@ -22,12 +22,18 @@ Examples:
   geloc ingest --dataset realestate10k --root data/re10k --out stores/re10k \\
       --scenes test/0bf152ef84195293 --dry-run
   geloc shard verify stores/megadepth        (checks every record checksum)
+  geloc ingest --dataset megadepth --root raw/megadepth --out stores/part-3/megadepth \\
+      --partition 3/8                         (one SLURM / Kubernetes task; docs/SCALE.md)
+  geloc merge ingest --out stores/megadepth stores/part-*/megadepth
 
 The store directory holds views-NNNNN.gshd shards, manifest.json (the commit point),
 store.json (scenes, splits, flags, manifest and configuration hashes), ingest_log.json
 (every skipped frame and scene with reason and file, counts per dataset, reason and scene)
 and ingest_journal.jsonl (resume state). Rerunning an interrupted command resumes it; the
-result is byte-identical to an uninterrupted run, whatever --threads.
+result is byte-identical to an uninterrupted run, whatever --threads. With --partition i/N
+only the scenes with xxh3(\"<dataset>/<scene>\") % N == i are read (store.json records the
+partition); `geloc merge ingest` combines the N stores into the single-run store, byte for
+byte.
 
 Exit codes: 0 ok (skips are counted in the log, not fatal); 1 --dry-run found missing
 scenes or skips; 2 bad usage or input, or --strict stopped at the first skip.";
@@ -69,6 +75,10 @@ pub struct IngestArgs {
     /// Target shard size in MiB (overrides the manifest's [store] shard_mb).
     #[arg(long)]
     shard_mb: Option<u64>,
+    /// Ingest only partition i of N (by scene; see docs/SCALE.md).
+    #[arg(long, default_value = "0/1", value_parser = super::partition::parse,
+          long_help = super::partition::HELP)]
+    partition: geloc_core::Partition,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -101,6 +111,7 @@ pub fn run(args: IngestArgs) -> anyhow::Result<ExitCode> {
     opts.threads = args.threads;
     opts.scenes_in_flight = args.scenes_in_flight;
     opts.progress = !args.quiet && !args.json;
+    opts.partition = args.partition;
     if let Some(mb) = args.shard_mb {
         anyhow::ensure!(mb >= 1, "--shard-mb must be at least 1");
         let base = match &args.manifest {

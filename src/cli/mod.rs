@@ -11,6 +11,7 @@ mod check;
 mod demo;
 mod ingest;
 mod pairs;
+mod partition;
 mod plan;
 mod pnp;
 mod report;

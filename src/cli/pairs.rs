@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
+use geloc_core::Partition;
 use geloc_ingest::store::ViewStoreReader;
 use geloc_ingest::Limits;
 use geloc_pairs::import::{
@@ -25,12 +26,17 @@ Examples:
   geloc pairs mine --store out/store --out out/pairs
   geloc pairs import --store out/store --from scannetpp_pairs/036bce3393/selected_pairs.npz \\
       --kind selected-pairs --scene 036bce3393 --out out/pairs
+  geloc pairs mine --store stores/part-3/megadepth --out pairs/part-3 --partition 3/8
+  geloc merge pairs --out pairs pairs/part-*
 
 mine: covisibility in both directions (stride-8 points, depth test), default band [0.1, 0.9],
 pruned candidates; --rule co3d / habitat reproduce DUSt3R's frame-gap / view-0 pairings.
 import: an upstream reference (scene, name) resolves to the store view of that scene whose
 frame id is the name, or the name without its extension(s).
-Output: DIR/<dataset>.parquet (mine) or DIR/<dataset>-imported.parquet (import).
+Output: DIR/<dataset>.parquet (mine) or DIR/<dataset>-imported.parquet (import), named after
+the store's dataset. --partition i/N keeps the scenes with xxh3(\"<dataset>/<scene>\") % N == i
+(of a partition store or of the whole store) and writes DIR/partition.json; `geloc merge pairs`
+combines the N directories into the single-run tables, byte for byte (docs/SCALE.md).
 Exit codes: 0 ok, 2 bad usage or bad input.";
 
 /// Arguments of `geloc pairs`.
@@ -70,6 +76,10 @@ struct MineArgs {
     /// Pairing rule.
     #[arg(long, value_enum, default_value_t = Rule::Covisibility)]
     rule: Rule,
+    /// Mine only partition i of N (by scene; see docs/SCALE.md).
+    #[arg(long, default_value = "0/1", value_parser = super::partition::parse,
+          long_help = super::partition::HELP)]
+    partition: Partition,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -103,6 +113,10 @@ struct ImportArgs {
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
+    /// Keep only pairs of scenes of partition i of N (see docs/SCALE.md).
+    #[arg(long, default_value = "0/1", value_parser = super::partition::parse,
+          long_help = super::partition::HELP)]
+    partition: Partition,
 }
 
 /// Run `geloc pairs`.
@@ -131,14 +145,20 @@ fn mine(a: MineArgs) -> anyhow::Result<ExitCode> {
         Rule::Habitat => MineConfig::habitat_parity(),
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    super::partition::write_marker(&a.out, "pairs", a.partition)?;
     let mut rows = Vec::new();
-    let mut dataset = String::new();
+    // Named after the store's dataset (not its first view), so that every partition, even
+    // one without scenes, writes the same file name.
+    let store_dataset = store.meta().dataset.clone();
+    let dataset = dataset_key(&store_dataset);
     for entry in store.scenes() {
+        if !a.partition.contains(&store_dataset, &entry.name) {
+            continue;
+        }
         let views = store.scene_views(&entry.name).into_iter().flatten();
         let mut mem = Vec::new();
         for v in views {
             let v = v?;
-            dataset = dataset_key(&v.dataset);
             mem.push(MemoryView {
                 meta: ViewMeta {
                     id: v.key.clone(),
@@ -202,10 +222,10 @@ fn import(a: ImportArgs) -> anyhow::Result<ExitCode> {
     };
     // Resolver: (scene, frame id) and (scene, frame id of the name minus extensions).
     let mut map = MapResolver(BTreeMap::new());
-    let mut dataset = String::new();
+    let store_dataset = store.meta().dataset.clone();
+    let dataset = dataset_key(&store_dataset);
     for v in store.iter() {
         let v = v?;
-        dataset = dataset_key(&v.dataset);
         let rv = ResolvedView {
             id: v.key.clone(),
             scene: v.scene.clone(),
@@ -227,8 +247,19 @@ fn import(a: ImportArgs) -> anyhow::Result<ExitCode> {
             p
         })
         .collect();
+    // A partition keeps the pairs whose first view's scene is in it (both views of an
+    // upstream pair are in one scene), before resolving, so that a partition store reports
+    // no other partition's pairs as unresolved.
+    let before = stripped.len();
+    let stripped: Vec<_> =
+        stripped.into_iter().filter(|p| a.partition.contains(&store_dataset, &p.a.scene)).collect();
+    if !a.partition.is_all() {
+        println!("partition {}: {} of {before} pairs", a.partition, stripped.len());
+    }
     let (mut rows, rep) = resolve_pairs(&dataset, &a.split, &stripped, &map);
+    rows.retain(|r| a.partition.contains(&store_dataset, &r.scene));
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    super::partition::write_marker(&a.out, "pairs", a.partition)?;
     let path = a
         .out
         .join(format!("{}-imported.parquet", if dataset.is_empty() { "empty" } else { &dataset }));

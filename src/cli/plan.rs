@@ -24,6 +24,10 @@ Example:
 has the same number of steps; rank r's slice of step s is positions
 [s*B + r*B/W, s*B + (r+1)*B/W) of the epoch order. Resume state = (plan hash, epoch, step).
 
+No --partition: a plan is a pure function of (mixture, seed, epoch) and the pairs of all
+tables together (draws mix datasets and scenes), writes no per-scene output and takes
+milliseconds; run it once on the merged pair tables (docs/SCALE.md).
+
 Exit codes: 0 ok, 2 bad usage or bad input.";
 
 /// Arguments of `geloc plan`.

@@ -31,6 +31,10 @@ DIR/depth_exr/NNNNNN.exr (f32 metres, channel Z), DIR/cameras/NNNNNN.json (K, wo
 Layouts: `geloc synth --layout <dataset> --scenes K --out DIR` writes K synthetic scenes in
 the dataset's raw release layout (real file names, encodings, units and camera conventions)
 plus DIR/_geloc_ground_truth/ (exact K, poses and depth per frame) for round-trip tests.
+No --partition: some layouts write dataset-level index files that list every scene
+(ARKitScenes metadata.csv, CO3D set_lists), so N writers of one root would race on them;
+write the synthetic root once (seconds) and partition from `geloc ingest --partition i/N`
+on (docs/SCALE.md).
 
 Exit codes: 0 ok, 2 bad usage or bad input.";
 

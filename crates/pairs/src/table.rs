@@ -266,3 +266,86 @@ pub fn rows_from_mined(
         })
         .collect()
 }
+
+/// Merge the pair tables of partition runs (`geloc merge pairs`): the rows of every input,
+/// in table order, written to `out`. The same rows give the same bytes, so the merged table
+/// is byte-identical to a single run's. A pair (same table key) in two inputs is an error:
+/// partitions split by scene, so that means overlapping inputs. Returns the row count.
+pub fn merge_tables(inputs: &[&Path], out: &Path) -> Result<u64, PairsError> {
+    let mut rows = Vec::new();
+    let mut origin = Vec::new();
+    for (i, p) in inputs.iter().enumerate() {
+        let r = read_table(p)?;
+        origin.extend(std::iter::repeat_n(i, r.len()));
+        rows.extend(r);
+    }
+    let mut order: Vec<usize> = (0..rows.len()).collect();
+    order.sort_by(|&a, &b| rows[a].key().cmp(&rows[b].key()));
+    if let Some(w) = order.windows(2).find(|w| rows[w[0]].key() == rows[w[1]].key()) {
+        let (r, a, b) = (&rows[w[1]], inputs[origin[w[0]]], inputs[origin[w[1]]]);
+        let reason = format!(
+            "pair {} / {} of scene {:?} is in {} and {}",
+            r.view_a,
+            r.view_b,
+            r.scene,
+            a.display(),
+            b.display()
+        );
+        return Err(table_err(out, reason));
+    }
+    let n = rows.len() as u64;
+    write_table(out, &mut rows)?;
+    Ok(n)
+}
+
+#[cfg(test)]
+mod merge_tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn row(scene: &str, a: &str, b: &str, x: f64) -> PairRow {
+        PairRow {
+            dataset: "megadepth".into(),
+            split: "train".into(),
+            scene: scene.into(),
+            view_a: a.into(),
+            view_b: b.into(),
+            overlap_ab: x,
+            overlap_ba: 0.5,
+            corr_ab: 10,
+            corr_ba: 12,
+            buckets: 0b11,
+            source: "mined".into(),
+            rotation_deg: 3.0,
+            baseline: f64::NAN,
+            score: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn merged_partitions_equal_the_whole_table() {
+        let t = tempfile::tempdir().unwrap();
+        let all: Vec<PairRow> = (0..9)
+            .map(|i| {
+                row(&format!("s{}", i % 4), &format!("v{i}"), &format!("w{i}"), i as f64 / 9.0)
+            })
+            .collect();
+        let whole = t.path().join("whole.parquet");
+        write_table(&whole, &mut all.clone()).unwrap();
+        let mut parts = Vec::new();
+        for k in 0..3 {
+            let mut mine: Vec<PairRow> =
+                all.iter().filter(|r| r.scene.as_bytes()[1] as usize % 3 == k).cloned().collect();
+            let p = t.path().join(format!("p{k}.parquet"));
+            write_table(&p, &mut mine).unwrap();
+            parts.push(p);
+        }
+        let out = t.path().join("merged.parquet");
+        let refs: Vec<&Path> = parts.iter().rev().map(PathBuf::as_path).collect();
+        assert_eq!(merge_tables(&refs, &out).unwrap(), 9);
+        assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&whole).unwrap());
+        let dup = [parts[0].as_path(), parts[0].as_path()];
+        let e = merge_tables(&dup, &t.path().join("dup.parquet")).unwrap_err();
+        assert!(e.to_string().contains("p0.parquet and"), "{e}");
+    }
+}

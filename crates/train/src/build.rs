@@ -76,9 +76,10 @@ pub struct BuildSummary {
     pub manifest: Manifest,
 }
 
-/// The scene partition of a scene key.
+/// The scene partition of a scene key `dataset/scene` (the shared function of every stage,
+/// [`geloc_core::partition`]).
 pub fn partition_of(scene: &str, n: u64) -> u64 {
-    xxhash_rust::xxh3::xxh3_64(scene.as_bytes()) % n.max(1)
+    geloc_core::partition::partition_of_key(scene, n)
 }
 
 /// Build training shards into `out` (a shard set directory with `manifest.json`).

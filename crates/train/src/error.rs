@@ -93,4 +93,13 @@ pub enum TrainError {
     /// An invalid `--partition i/N` or build option.
     #[error("invalid option: {0}")]
     Option(String),
+    /// Partition outputs cannot be merged (a scene in two inputs, a scene outside its
+    /// partition, records out of order).
+    #[error("{}: cannot merge: {detail}", path.display())]
+    Merge {
+        /// The input (or output) at fault.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
 }

@@ -9,6 +9,8 @@
 //!   [`PairSource`];
 //!   [`synthetic`]: implementations over `geloc-synth` scenes.
 //! * [`build`](mod@build): the builder ([`build()`], [`BuildOptions`]).
+//! * [`merge`]: combining the shard sets of `geloc build --partition i/N` runs
+//!   ([`merge::merge_sets`]), byte-identical to a single build.
 //! * [`reader`]: [`TrainSet`] (views and pairs at a bucket); [`batch`]: [`PairBatch`] and
 //!   [`TrainSet::read_pairs`]; [`corr`]: ground-truth correspondences on the stride-8 grids.
 //!
@@ -21,6 +23,7 @@ pub mod build;
 pub mod corr;
 pub mod error;
 pub mod layout;
+pub mod merge;
 pub mod pair_table;
 pub mod reader;
 pub mod schema;
