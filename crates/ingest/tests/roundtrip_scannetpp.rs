@@ -17,13 +17,13 @@ use geloc_ingest::adapter::{Adapter, RawView};
 use geloc_ingest::adapters::scannetpp::ScannetPp;
 use geloc_ingest::Limits;
 use geloc_layouts::layouts::scannetpp::{iphone_depth_mode, scene_for, scene_id, IphoneDepth};
-use geloc_layouts::layouts::scannetpp_dslr::{dslr_camera, shade, DSLR_SIZE};
+use geloc_layouts::layouts::scannetpp_dslr::{dslr_camera, dslr_size, shade};
 use geloc_layouts::LayoutSpec;
 use geloc_synth::primitives::Ray;
 use nalgebra::{Point3, Vector3};
 
 fn spec(scenes: usize, frames: usize) -> LayoutSpec {
-    LayoutSpec { scenes, frames, width: Some(128), height: Some(96), seed: 11 }
+    LayoutSpec { scenes, frames, width: Some(320), height: Some(240), seed: 11 }
 }
 
 fn write_layout(dir: &Path, s: &LayoutSpec) {
@@ -134,7 +134,7 @@ fn scannetpp_round_trip_iphone_and_dslr() {
         assert!(med < bound, "cross-frame median {med}");
         if mode == IphoneDepth::Png {
             // The +0.5 px fix: cx is the COLMAP value minus 0.5 (DUSt3R keeps the COLMAP value).
-            assert!((iv[0].intrinsics.cx - 63.5).abs() < 1e-9, "cx {}", iv[0].intrinsics.cx);
+            assert!((iv[0].intrinsics.cx - 159.5).abs() < 1e-9, "cx {}", iv[0].intrinsics.cx);
         } else {
             assert_eq!((iv[0].width, iv[0].height), (320, 240));
             assert_eq!(iv[0].depth.as_ref().unwrap().width(), 320);
@@ -151,7 +151,8 @@ fn scannetpp_round_trip_iphone_and_dslr() {
             }
             dm.pose = dm.pose.max((v.world_from_cam.matrix4() - g.world_from_cam).abs().max());
             // +0.5 px fix: the delivered principal point is the pixel-centre image centre.
-            assert_eq!((kk.cx, kk.cy), (119.5, 79.5));
+            let (cw, ch) = (f64::from(v.width) - 1.0, f64::from(v.height) - 1.0);
+            assert_eq!((kk.cx, kk.cy), (cw / 2.0, ch / 2.0));
         }
         let (mrel, mis, px) = mesh_depth_errors(&dv, &dg);
         let owned: Vec<RawView> = dv.iter().map(|v| (*v).clone()).collect();
@@ -174,7 +175,7 @@ fn scannetpp_round_trip_iphone_and_dslr() {
         assert!(dm.pose < 1e-9, "DSLR pose {}", dm.pose);
         assert!(mrel < 1e-4, "mesh depth median rel {mrel}");
         assert!(mis < 0.02, "validity mismatch {mis}");
-        assert!(px > 4 * 240 * 160 / 2, "{px}");
+        assert!(px > 4 * 320 * 213 / 2, "{px}");
         assert!(dn > 100 && dmed < 1e-3, "DSLR cross-frame {dmed} over {dn}");
     }
 }
@@ -193,7 +194,7 @@ fn scannetpp_dslr_undistorted_image_matches_pinhole_render() {
     let a = ScannetPp;
     let sc = a.list_scenes(dir.path(), &Limits::default()).unwrap().remove(0);
     let r = read_scene(&a, &sc);
-    let (w, h) = DSLR_SIZE;
+    let (w, h) = dslr_size(320);
     let ddir = dir.path().join("data").join(scene_id(0)).join("dslr");
     let (mut und_err, mut raw_err, mut n) = (0.0f64, 0.0f64, 0usize);
     for (i, v) in r.views.iter().filter(|v| is_dslr(&v.frame_id)).enumerate() {

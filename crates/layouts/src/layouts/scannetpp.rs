@@ -20,9 +20,10 @@
 //! extraction keeps every 10th video frame). Each mask has an anonymised rectangle in the
 //! upper-left quarter; the ground-truth depth is 0 there (DUSt3R: `depth[mask < 255] = 0`).
 //!
-//! Scene `k`'s views alternate: view `2i` is iPhone frame `i`, view `2i + 1` DSLR frame `i`.
+//! Scene `k`'s views alternate: view `2i` is iPhone frame `i`, view `2i + 1` DSLR frame `i`
+//! (DSLR images at [`dslr_size`] of the spec width, 3:2).
 //! Depth PNG scenes write RGB and depth at the spec size (default 256 x 192). `depth.bin`
-//! scenes write RGB at [`BIN_RGB_SIZE`] and depth at the fixed 256 x 192 of the real sensor,
+//! scenes write RGB at [`bin_rgb_size`] (4:3 at the spec width) and depth at the fixed 256 x 192 of the real sensor,
 //! one depth frame per video frame (frames between the kept ones are all 0); depth pixel
 //! `(x, y)` holds the exact depth at RGB position `(sx(x), sy(y))` with
 //! `sx(x) = (x + 0.5) W / 256 - 0.5` (same camera, K scaled). The ground truth at the RGB
@@ -40,16 +41,18 @@ use super::common::{
     write, write_gt_depth, write_gt_scene, GtFrame, GtScene,
 };
 use super::scannetpp_depth_bin::{self as dbin, FramePayload};
-use super::scannetpp_dslr::{dslr_cameras_txt, ply_bytes, scene_mesh, write_dslr_frame};
+use super::scannetpp_dslr::{dslr_cameras_txt, dslr_size, ply_bytes, scene_mesh, write_dslr_frame};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The ScanNet++ writer (iPhone, DSLR, mesh).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ScannetPp;
 
-/// RGB size of the iPhone frames of `depth.bin` scenes (the real RGB is 1920 x 1440; this
-/// keeps the demo small while the RGB and depth resolutions still differ, by 1.25).
-pub const BIN_RGB_SIZE: (usize, usize) = (320, 240);
+/// RGB size of the iPhone frames of `depth.bin` scenes for a spec width `w`: `w x 3w/4`,
+/// the sensor's 4:3 (the real RGB is 1920 x 1440 over 256 x 192 depth).
+pub fn bin_rgb_size(w: usize) -> (usize, usize) {
+    (w, (3 * w / 4).max(1))
+}
 
 /// How a scene's iPhone depth is stored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,8 +88,11 @@ pub fn anonymised(u: usize, v: usize, w: usize, h: usize) -> bool {
 /// frame `i`; no depth holes), as the writer renders it.
 pub fn scene_for(spec: &LayoutSpec, k: usize) -> Result<Scene, LayoutError> {
     let (width, height) = size(spec, (256, 192))?;
-    let (rw, rh) =
-        if iphone_depth_mode(k) == IphoneDepth::Png { (width, height) } else { BIN_RGB_SIZE };
+    let (rw, rh) = if iphone_depth_mode(k) == IphoneDepth::Png {
+        (width, height)
+    } else {
+        bin_rgb_size(width)
+    };
     let mut sspec = SceneSpec::new(Rig::Indoor, 2 * spec.frames, rw, rh, scene_seed(spec.seed, k));
     sspec.holes = false;
     Ok(Scene::generate(&sspec)?)
@@ -108,7 +114,8 @@ impl Layout for ScannetPp {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
-        size(spec, (256, 192))?;
+        let (width, _) = size(spec, (256, 192))?;
+        let dsize = dslr_size(width);
         let mut summary = WriteSummary::default();
         let mut split = String::new();
         for k in 0..spec.scenes {
@@ -122,7 +129,8 @@ impl Layout for ScannetPp {
             // DSLR frames first: "DSC..." sorts before "frame_...".
             let mut dims = String::from(COLMAP_IMS_HEADER);
             for i in 0..spec.frames {
-                let (line, g) = write_dslr_frame(out, &sid, &scene, 2 * i + 1, i, gt.frames.len())?;
+                let (line, g) =
+                    write_dslr_frame(out, &sid, &scene, 2 * i + 1, i, gt.frames.len(), dsize)?;
                 dims.push_str(&line);
                 gt.frames.push(g);
                 summary.files += 2;
@@ -130,7 +138,7 @@ impl Layout for ScannetPp {
             }
             let scene_dir = out.join("data").join(&sid);
             let ddir = scene_dir.join("dslr").join("colmap");
-            write(&ddir.join("cameras.txt"), dslr_cameras_txt().as_bytes())?;
+            write(&ddir.join("cameras.txt"), dslr_cameras_txt(dsize).as_bytes())?;
             write(&ddir.join("images.txt"), dims.as_bytes())?;
             write(&ddir.join("points3D.txt"), b"# 3D point list\n")?;
             let mesh = scene_mesh(&scene);

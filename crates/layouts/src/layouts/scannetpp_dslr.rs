@@ -31,14 +31,18 @@ use std::path::Path;
 use geloc_synth::primitives::{Ray, Shape};
 use geloc_synth::Scene;
 use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
 
 use super::common::{
     cam_from_world_rt, jpeg_rgb, m4, png_gray8, quat_from_rot, write, write_gt_depth, GtFrame,
 };
 use crate::LayoutError;
 
-/// DSLR image size written (the real `resized_images` are 1752 x 1168, also 3:2).
-pub const DSLR_SIZE: (usize, usize) = (240, 160);
+/// DSLR image size written for a spec width `w`: `w x floor(2 w / 3)` (the real
+/// `resized_images` are 1752 x 1168, also 3:2).
+pub fn dslr_size(w: usize) -> (usize, usize) {
+    (w, (2 * w / 3).max(1))
+}
 /// Sphere tessellation level of the mesh.
 pub const ICOSPHERE_LEVEL: usize = 3;
 /// Ambient and diffuse weights of geloc-synth's shading (crates/synth/src/render.rs).
@@ -143,6 +147,42 @@ fn world_ray(pose: &geloc_core::WorldFromCam, a: f64, b: f64) -> Ray {
     }
 }
 
+/// Ground-truth depth of undistorted pixel `(u, v)` (module docs), 0 when invalid.
+fn gt_depth_at(
+    scene: &Scene,
+    pose: &geloc_core::WorldFromCam,
+    (cam, k, kp): (&[f64; 4], &[f64; 4], &[f64; 4]),
+    u: usize,
+    v: usize,
+    (w, h): (usize, usize),
+) -> f32 {
+    let (a, b) = ((u as f64 - kp[2]) / kp[0], (v as f64 - kp[3]) / kp[1]);
+    let (sx, sy) = fisheye_pixel(cam, k, a, b);
+    if !(sx >= 0.0 && sy >= 0.0 && sx <= (w - 1) as f64 && sy <= (h - 1) as f64) {
+        return 0.0;
+    }
+    let (x0, y0) = (sx.floor() as usize, sy.floor() as usize);
+    let (fx, fy) = (sx - x0 as f64, sy - y0 as f64);
+    let mut masked_weight = 0.0;
+    for (du, dv, wt) in [
+        (0, 0, (1.0 - fx) * (1.0 - fy)),
+        (1, 0, fx * (1.0 - fy)),
+        (0, 1, (1.0 - fx) * fy),
+        (1, 1, fx * fy),
+    ] {
+        if dslr_anonymised((x0 + du).min(w - 1), (y0 + dv).min(h - 1), w, h) {
+            masked_weight += wt;
+        }
+    }
+    if masked_weight * 255.0 > 0.5 {
+        return 0.0;
+    }
+    match scene.cast(&world_ray(pose, a, b)) {
+        Some(s) if (0.05..=20.0).contains(&s.hit.t) => s.hit.t as f32,
+        _ => 0.0,
+    }
+}
+
 /// Writes DSLR frame `n` (view `view` of `scene`) and returns its COLMAP image line and its
 /// ground truth. `files` counts the files written.
 pub fn write_dslr_frame(
@@ -152,59 +192,31 @@ pub fn write_dslr_frame(
     view: usize,
     n: usize,
     gt_index: usize,
+    (w, h): (usize, usize),
 ) -> Result<(String, GtFrame), LayoutError> {
-    let (w, h) = DSLR_SIZE;
     let (cam, k) = dslr_camera(w, h);
     let pose = scene.view(view)?.world_from_cam;
     let ddir = out.join("data").join(sid).join("dslr");
     let stem = format!("DSC{:05}", 100 + n);
-    let mut rgb = Vec::with_capacity(w * h * 3);
-    for v in 0..h {
-        for u in 0..w {
-            let px = match fisheye_ray(&cam, &k, u as f64, v as f64) {
+    let rgb: Vec<u8> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|v| {
+            (0..w).flat_map(move |u| match fisheye_ray(&cam, &k, u as f64, v as f64) {
                 Some((a, b)) => shade(scene, &world_ray(&pose, a, b)),
                 None => [0, 0, 0],
-            };
-            rgb.extend_from_slice(&px);
-        }
-    }
+            })
+        })
+        .collect();
     write(&ddir.join(format!("resized_images/{stem}.JPG")), &jpeg_rgb(w, h, &rgb, 95)?)?;
     let mask: Vec<u8> =
         (0..w * h).map(|p| if dslr_anonymised(p % w, p / w, w, h) { 0 } else { 255 }).collect();
     write(&ddir.join(format!("resized_anon_masks/{stem}.png")), &png_gray8(w, h, &mask)?)?;
     // Ground truth in the undistorted pinhole camera.
     let kp = undistorted_k(&cam, &k, w, h);
-    let mut depth = vec![0f32; w * h];
-    for v in 0..h {
-        for u in 0..w {
-            let (a, b) = ((u as f64 - kp[2]) / kp[0], (v as f64 - kp[3]) / kp[1]);
-            let (sx, sy) = fisheye_pixel(&cam, &k, a, b);
-            if !(sx >= 0.0 && sy >= 0.0 && sx <= (w - 1) as f64 && sy <= (h - 1) as f64) {
-                continue;
-            }
-            let (x0, y0) = (sx.floor() as usize, sy.floor() as usize);
-            let (fx, fy) = (sx - x0 as f64, sy - y0 as f64);
-            let mut masked_weight = 0.0;
-            for (du, dv, wt) in [
-                (0, 0, (1.0 - fx) * (1.0 - fy)),
-                (1, 0, fx * (1.0 - fy)),
-                (0, 1, (1.0 - fx) * fy),
-                (1, 1, fx * fy),
-            ] {
-                if dslr_anonymised((x0 + du).min(w - 1), (y0 + dv).min(h - 1), w, h) {
-                    masked_weight += wt;
-                }
-            }
-            if masked_weight * 255.0 > 0.5 {
-                continue;
-            }
-            if let Some(s) = scene.cast(&world_ray(&pose, a, b)) {
-                if (0.05..=20.0).contains(&s.hit.t) {
-                    depth[v * w + u] = s.hit.t as f32;
-                }
-            }
-        }
-    }
+    let depth: Vec<f32> = (0..w * h)
+        .into_par_iter()
+        .map(|p| gt_depth_at(scene, &pose, (&cam, &k, &kp), p % w, p / w, (w, h)))
+        .collect();
     let depth_name = write_gt_depth(out, sid, gt_index, &depth)?;
     let (r, t) = cam_from_world_rt(&pose);
     let q = quat_from_rot(&r);
@@ -232,8 +244,7 @@ pub fn write_dslr_frame(
 }
 
 /// The COLMAP `cameras.txt` of the DSLR (one `OPENCV_FISHEYE` camera, pixel-edge cx, cy).
-pub fn dslr_cameras_txt() -> String {
-    let (w, h) = DSLR_SIZE;
+pub fn dslr_cameras_txt((w, h): (usize, usize)) -> String {
     let (c, k) = dslr_camera(w, h);
     format!(
         "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, \
