@@ -208,16 +208,16 @@ impl Registry {
         BUILTIN.get_or_init(|| {
             let mut r = Registry::new();
             let builtins: Vec<Arc<dyn Adapter>> = vec![
-                Arc::new(crate::adapters::arkitscenes::ArkitScenes),
-                Arc::new(crate::adapters::co3d::Co3d),
-                Arc::new(crate::adapters::megadepth::MegaDepth),
-                Arc::new(crate::adapters::scannetpp::ScannetPp),
+                crate::adapters::processed::builtin_arkitscenes(),
+                crate::adapters::processed::builtin_co3d(),
+                crate::adapters::processed::builtin_megadepth(),
+                crate::adapters::processed::builtin_scannetpp(),
                 Arc::new(crate::adapters::blendedmvs::BlendedMvs),
                 Arc::new(crate::adapters::habitat::Habitat),
                 Arc::new(crate::adapters::staticthings3d::StaticThings3D::default()),
                 Arc::new(crate::adapters::wildrgbd::WildRgbd::default()),
                 Arc::new(crate::adapters::realestate10k::RealEstate10K::new()),
-                Arc::new(crate::adapters::waymo::Waymo),
+                crate::adapters::processed::builtin_waymo(),
             ];
             for a in builtins {
                 // Built-in names are distinct literals; a clash would be a programming error

@@ -44,7 +44,7 @@ fn arkitscenes_round_trip_all_sky_directions() {
         assert!(m.depth_pixels > 1000);
         assert!(n > 100, "cross-frame samples {n}");
         assert!(med < 1e-3, "cross-frame median {med}");
-        assert!(r.views.iter().all(|v| v.metric && (v.width, v.height) == (125, 94)));
+        assert!(r.views.iter().all(|v| v.metric && (v.width, v.height) == (128, 96)));
     }
 }
 

@@ -21,9 +21,11 @@
 //! 180 deg), so the writer stores the *inverse* rotation of the render with the sensor
 //! camera's exact K and pose (derived here: storing the render rotated 90 deg CCW maps pixel
 //! (u, v) to (v, W-1-u), K to (fy, fx, cy, W-1-cx) and camera axes to (y, -x, z)).
-//! The render is cropped by [`CROP_LEFT`] columns and [`CROP_TOP`] rows first, so the
-//! principal point is off-centre as on a real device (which is what makes DUSt3R's rotated
-//! principal point wrong). Metric; the ground truth is the upright cropped render.
+//! Frames are rendered [`CROP_LEFT`] columns and [`CROP_TOP`] rows larger than the requested
+//! size and then cropped by that much, so the stored images have the real `lowres_wide` size
+//! (256x192 by default; a 512-wide bucket gets whole images) while the principal point is
+//! off-centre as on a real device (which is what makes DUSt3R's rotated principal point
+//! wrong). Metric; the ground truth is the upright cropped render.
 
 use std::path::Path;
 
@@ -181,6 +183,7 @@ impl Layout for ArkitScenes {
     }
 
     fn write(&self, spec: &LayoutSpec, out: &Path) -> Result<WriteSummary, LayoutError> {
+        // The real lowres_wide size; the render is cropped down to it (see the module docs).
         let (width, height) = (spec.width.unwrap_or(256), spec.height.unwrap_or(192));
         let raw = out.join("raw");
         let mut summary = WriteSummary::default();
@@ -194,8 +197,8 @@ impl Layout for ArkitScenes {
             let scene = Scene::generate(&SceneSpec::new(
                 Rig::Indoor,
                 spec.frames,
-                width,
-                height,
+                width + CROP_LEFT,
+                height + CROP_TOP,
                 scene_seed(spec.seed, k),
             ))?;
             let frames = scene.render_all()?;
