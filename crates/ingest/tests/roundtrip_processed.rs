@@ -161,8 +161,8 @@ impl Builder<'_> {
         self.spec.push(json!({"path": p, "arrays": arrays}));
     }
 
-    /// Runs numpy on the spec, ingests `dataset` and checks every expected frame.
-    fn check(self, dataset: &str) {
+    /// Runs numpy on the spec (writes the npz files).
+    fn write_npz(&self) {
         let spec_path = self.root.join("npz_spec.json");
         std::fs::write(&spec_path, serde_json::to_vec(&self.spec).unwrap()).unwrap();
         let py = format!("{}/.cache/geloc/venv/bin/python", std::env::var("HOME").unwrap());
@@ -171,6 +171,11 @@ impl Builder<'_> {
         let st = std::process::Command::new(py).arg(script).arg(&spec_path).status().unwrap();
         assert!(st.success(), "numpy writer failed");
         std::fs::remove_file(&spec_path).unwrap();
+    }
+
+    /// Writes the npz files, ingests `dataset` and checks every expected frame.
+    fn check(self, dataset: &str) {
+        self.write_npz();
         let ad = Registry::builtin().get(dataset).unwrap();
         let got = common::ingest(ad, self.root);
         let mut views: Vec<&RawView> = Vec::new();
@@ -216,11 +221,9 @@ fn builder(root: &Path) -> Builder<'_> {
     Builder { root, spec: Vec::new(), expect: Vec::new() }
 }
 
-#[test]
-fn co3d_processed() {
-    let dir = common::tmp();
-    let mut b = builder(dir.path());
-    std::fs::write(dir.path().join("selected_seqs_train.json"), "{}").unwrap();
+fn co3d_layout(root: &Path) -> Builder<'_> {
+    let mut b = builder(root);
+    std::fs::write(root.join("selected_seqs_train.json"), "{}").unwrap();
     for (s, seq) in ["110_13051_23361", "110_13051_23362"].iter().enumerate() {
         let scene = format!("teddybear/{seq}");
         for (i, f) in render(Rig::Orbit, 4, 96, 72, 10 + s as u64).iter().enumerate() {
@@ -243,7 +246,71 @@ fn co3d_processed() {
             );
         }
     }
-    b.check("co3d");
+    b
+}
+
+#[test]
+fn co3d_processed() {
+    let dir = common::tmp();
+    co3d_layout(dir.path()).check("co3d");
+}
+
+/// Bad input in processed layouts: a truncated npz, a missing key, a missing depth file and a
+/// truncated JPEG are frame skips naming the file; a corrupt `scene_metadata.npz` fails the
+/// scene naming it; the other frames are delivered.
+#[test]
+fn processed_bad_input() {
+    let dir = common::tmp();
+    let b = co3d_layout(dir.path());
+    b.write_npz();
+    let seq = dir.path().join("teddybear/110_13051_23361");
+    let npz1 = seq.join("images/frame000001.npz");
+    let bytes = std::fs::read(&npz1).unwrap();
+    std::fs::write(&npz1, &bytes[..bytes.len() / 2]).unwrap();
+    let npz2 = seq.join("images/frame000002.npz");
+    let spec =
+        json!([{"path": npz2, "arrays": {"camera_intrinsics": arr("<f4", &[3, 3], &[1.0; 9])}}]);
+    let spec_path = dir.path().join("bad_spec.json");
+    std::fs::write(&spec_path, serde_json::to_vec(&spec).unwrap()).unwrap();
+    let py = format!("{}/.cache/geloc/venv/bin/python", std::env::var("HOME").unwrap());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/write_npz.py");
+    assert!(std::process::Command::new(py).arg(script).arg(&spec_path).status().unwrap().success());
+    std::fs::remove_file(&spec_path).unwrap();
+    std::fs::remove_file(seq.join("depths/frame000003.jpg.geometric.png")).unwrap();
+    let jpg4 = seq.join("images/frame000004.jpg");
+    let bytes = std::fs::read(&jpg4).unwrap();
+    std::fs::write(&jpg4, &bytes[..bytes.len() - 100]).unwrap();
+    let ad = Registry::builtin().get("co3d").unwrap();
+    let (views, skips) = common::ingest_scene(ad, dir.path(), "teddybear/110_13051_23361").unwrap();
+    let got: Vec<(&str, &str)> =
+        skips.iter().map(|k| (k.frame_id.as_deref().unwrap(), k.reason)).collect();
+    assert_eq!(
+        got,
+        vec![
+            ("000001", "bad_camera"),
+            ("000002", "bad_camera"),
+            ("000003", "missing_depth"),
+            ("000004", "bad_image")
+        ]
+    );
+    assert!(skips[0].detail.contains("frame000001.npz"), "{}", skips[0].detail);
+    assert!(skips[1].detail.contains("camera_pose"), "{}", skips[1].detail);
+    assert!(skips[2].path.ends_with("frame000003.jpg.geometric.png"));
+    assert!(skips[3].detail.contains("truncated"), "{}", skips[3].detail);
+    assert!(views.is_empty());
+    let (other, none) = common::ingest_scene(ad, dir.path(), "teddybear/110_13051_23362").unwrap();
+    assert_eq!((other.len(), none.len()), (4, 0));
+
+    // ScanNet++: a corrupt scene_metadata.npz fails that scene, naming the file.
+    let sdir = common::tmp();
+    let scene = sdir.path().join("0a5c013435");
+    for sub in ["images", "depth"] {
+        std::fs::create_dir_all(scene.join(sub)).unwrap();
+    }
+    std::fs::write(scene.join("scene_metadata.npz"), b"PK\x03\x04 not a zip").unwrap();
+    let ad = Registry::builtin().get("scannetpp").unwrap();
+    let e = common::ingest_scene(ad, sdir.path(), "0a5c013435").unwrap_err();
+    assert!(e.to_string().contains("scene_metadata.npz"), "{e}");
 }
 
 /// `scene_metadata.npz` of ScanNet++ / ARKitScenes from per-frame (name, K row, c2w).
