@@ -1,6 +1,6 @@
-//! `geloc check`: the per-pair data checker (geloc-qa) over training shards or a synthetic
-//! scene; writes `checks.parquet` and `summary.md`, prints the summary, exits 1 when a gate
-//! of the QA config is exceeded.
+//! `geloc check`: the per-pair data checker (geloc-qa) over training shards (pairs from pair
+//! tables, pair lists or consecutive views) or a synthetic scene; writes `checks.parquet` and
+//! `summary.md`, prints the summary, exits 1 when a gate of the QA config is exceeded.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -8,19 +8,27 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use geloc_qa::check::{check_pairs, gate_failures, TableEntry};
-use geloc_qa::inputs::{common_bucket, consecutive_pairs, read_pair_list, sample};
+use geloc_qa::inputs::{read_pair_list, sample};
+use geloc_qa::shards::{
+    check_shard_pairs, consecutive_requests, is_parquet, key_requests, table_requests, PairRequest,
+    ShardRun,
+};
 use geloc_qa::synthetic::{synth_set, Fault};
 use geloc_qa::{GridView, PairCheck, QaConfig};
 use geloc_train::TrainSet;
 
 const AFTER_HELP: &str = "\
 Examples:
+  geloc check --shards train/manifest.json --pairs pairs/co3d.parquet --out qa/
   geloc check --shards train/manifest.json --sample 1000 --seed 1 --out qa/
   geloc check --synth orbit --frames 12 --out qa/            (synthetic, exact ground truth)
   geloc check --synth orbit --fault w2c --out qa-w2c/        (inject a fault: exits 1)
 
-Pairs: --pairs FILE lists `view_a view_b` keys per line; without it, consecutive views of
-each scene. Each pair is checked at the largest bucket both views serve (--bucket to force).
+Pairs: --pairs FILE (repeatable) is a parquet pair table (geloc_pairs_v1; its rows are
+checked against the shards and flagged table_mismatch when a view is missing, no bucket of
+the row is served, or the recorded overlaps differ from the recomputed ones) or a text list
+of `view_a view_b` keys per line; without it, consecutive views of each scene. Each pair is
+checked at the largest bucket both views serve (of the row's buckets; --bucket to force).
 Thresholds, perturbation protocol and gates: --config qa.toml (docs/QA.md; defaults apply
 to missing keys). Output: DIR/checks.parquet (schema geloc_check_v1) and DIR/summary.md.
 
@@ -112,9 +120,9 @@ pub struct CheckArgs {
     /// Training-shard set manifest.
     #[arg(long, required_unless_present = "synth")]
     shards: Option<PathBuf>,
-    /// Pair list (`view_a view_b` per line).
+    /// Pair table (parquet) or pair list (`view_a view_b` per line); repeatable.
     #[arg(long)]
-    pairs: Option<PathBuf>,
+    pairs: Vec<PathBuf>,
     /// Check a seeded sample of N pairs.
     #[arg(long)]
     sample: Option<usize>,
@@ -124,7 +132,7 @@ pub struct CheckArgs {
     /// Bucket short side to check at (default: the largest both views serve).
     #[arg(long)]
     bucket: Option<usize>,
-    /// QA config (TOML).
+    /// QA config (TOML; manifests/qa.toml lists every key with its default).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Output directory.
@@ -132,75 +140,94 @@ pub struct CheckArgs {
     out: PathBuf,
     #[command(flatten)]
     synth: SynthOpts,
+    /// Check only the pairs whose view a is in a scene of partition i of N (docs/SCALE.md).
+    #[arg(long, default_value = "0/1", value_parser = super::partition::parse,
+          long_help = super::partition::HELP)]
+    partition: geloc_core::Partition,
 }
 
-/// Views and pair indices to check.
-pub struct Loaded {
-    /// Views.
-    pub views: Vec<GridView>,
-    /// RGB per view (synthetic) or empty.
-    pub rgb: Vec<Vec<u8>>,
-    /// (a, b, bucket) indices into `views`.
-    pub pairs: Vec<(usize, usize, u32)>,
-}
-
-fn load_shards(
-    path: &PathBuf,
-    pairs: Option<&PathBuf>,
-    n: Option<usize>,
-    seed: u64,
-    bucket: Option<usize>,
-) -> anyhow::Result<Loaded> {
-    let set = TrainSet::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut ids = match pairs {
-        Some(p) => read_pair_list(p)?
-            .into_iter()
-            .map(|(a, b)| Ok((set.id_of(&a)?, set.id_of(&b)?)))
-            .collect::<anyhow::Result<Vec<_>>>()?,
-        None => consecutive_pairs(&set)?,
-    };
-    if let Some(n) = n {
-        ids = sample(&ids, n, seed);
+/// The pairs named by `--pairs` files (pair tables and pair lists), or consecutive views.
+pub fn requests(set: &TrainSet, pairs: &[PathBuf]) -> anyhow::Result<Vec<PairRequest>> {
+    if pairs.is_empty() {
+        return Ok(consecutive_requests(set)?);
     }
-    let mut views = Vec::new();
-    let mut rgb = Vec::new();
     let mut out = Vec::new();
-    for (a, b) in ids {
-        let (ia, ib) = (set.info(a)?, set.info(b)?);
-        let Some(short) = bucket.or_else(|| common_bucket(&ia, &ib)) else {
-            eprintln!("skipping {} {}: no common bucket", ia.key, ib.key);
-            continue;
-        };
-        let (va, vb) = (set.view(a, short)?, set.view(b, short)?);
-        views.push(GridView::from_sample(&va)?);
-        views.push(GridView::from_sample(&vb)?);
-        rgb.push(va.rgb);
-        rgb.push(vb.rgb);
-        out.push((views.len() - 2, views.len() - 1, u32::try_from(short)?));
+    for p in pairs {
+        if is_parquet(p)? {
+            out.extend(table_requests(std::slice::from_ref(p))?);
+        } else {
+            out.extend(key_requests(read_pair_list(p)?));
+        }
     }
-    Ok(Loaded { views, rgb, pairs: out })
+    Ok(out)
 }
 
-/// Load what `geloc check` checks.
-pub fn load(
-    shards: Option<&PathBuf>,
-    pairs: Option<&PathBuf>,
+/// Check the pairs of a training-shard set (optionally a seeded sample of `n`).
+pub fn check_shards(
+    shards: &PathBuf,
+    pairs: &[PathBuf],
     n: Option<usize>,
     seed: u64,
     bucket: Option<usize>,
-    synth: &SynthOpts,
-) -> anyhow::Result<Loaded> {
-    if let Some(rig) = &synth.synth {
-        let s = synth.build(rig)?;
-        let mut p: Vec<(usize, usize, u32)> =
-            s.chain(1).into_iter().map(|(a, b)| (a, b, synth.height as u32)).collect();
-        if let Some(n) = n {
-            p = sample(&p, n, seed);
-        }
-        return Ok(Loaded { views: s.views, rgb: s.rgb, pairs: p });
+    cfg: &QaConfig,
+) -> anyhow::Result<ShardRun> {
+    check_shards_part(shards, pairs, n, seed, bucket, geloc_core::Partition::ALL, cfg)
+}
+
+/// [`check_shards`] of the pairs whose view a is in a scene of partition `part` (after
+/// sampling, so every partition samples the same list; docs/SCALE.md).
+pub fn check_shards_part(
+    shards: &PathBuf,
+    pairs: &[PathBuf],
+    n: Option<usize>,
+    seed: u64,
+    bucket: Option<usize>,
+    part: geloc_core::Partition,
+    cfg: &QaConfig,
+) -> anyhow::Result<ShardRun> {
+    let set = TrainSet::open(shards).with_context(|| format!("opening {}", shards.display()))?;
+    let mut reqs = requests(&set, pairs)?;
+    if let Some(n) = n {
+        reqs = sample(&reqs, n, seed);
     }
-    let path = shards.context("--shards or --synth is required")?;
-    load_shards(path, pairs, n, seed, bucket)
+    if !part.is_all() {
+        let mut kept = Vec::with_capacity(reqs.len());
+        for r in reqs {
+            // Table rows name frame ids (not keys): their scene is the row's.
+            let keep = match &r {
+                PairRequest::Keys { view_a, .. } => {
+                    part.contains_key(geloc_train::source::scene_of(view_a)?)
+                }
+                PairRequest::Table(row) => part.contains(&row.dataset, &row.scene),
+            };
+            if keep {
+                kept.push(r);
+            }
+        }
+        reqs = kept;
+    }
+    Ok(check_shard_pairs(&set, &reqs, bucket, cfg)?)
+}
+
+/// Check consecutive pairs of a synthetic scene (optionally a seeded sample of `n`).
+pub fn check_synth(
+    synth: &SynthOpts,
+    rig: &str,
+    n: Option<usize>,
+    seed: u64,
+    cfg: &QaConfig,
+) -> anyhow::Result<Vec<PairCheck>> {
+    let s = synth.build(rig)?;
+    let mut p = s.chain(1);
+    if let Some(n) = n {
+        p = sample(&p, n, seed);
+    }
+    let short = u32::try_from(synth.height)?;
+    let jobs: Vec<(&GridView, &GridView, u32, Option<TableEntry>)> =
+        p.iter().map(|&(a, b)| (&s.views[a], &s.views[b], short, None)).collect();
+    let mut checks = check_pairs(&jobs, cfg)?;
+    checks.sort_by(|a, b| (&a.view_a, &a.view_b).cmp(&(&b.view_a, &b.view_b)));
+    Ok(checks)
 }
 
 /// Load the QA config (defaults without a file).
@@ -211,26 +238,29 @@ pub fn config(path: Option<&PathBuf>) -> anyhow::Result<QaConfig> {
     })
 }
 
-/// Run `geloc check`.
-pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
-    let cfg = config(args.config.as_ref())?;
-    let l = load(
-        args.shards.as_ref(),
-        args.pairs.as_ref(),
-        args.sample,
-        args.seed,
-        args.bucket,
-        &args.synth,
-    )?;
-    let jobs: Vec<(&GridView, &GridView, u32, Option<TableEntry>)> =
-        l.pairs.iter().map(|&(a, b, s)| (&l.views[a], &l.views[b], s, None)).collect();
-    let mut checks: Vec<PairCheck> = check_pairs(&jobs, &cfg)?;
-    checks.sort_by(|a, b| (&a.view_a, &a.view_b).cmp(&(&b.view_a, &b.view_b)));
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    geloc_qa::table::write_checks(&args.out.join("checks.parquet"), &checks)?;
-    let fails = gate_failures(&checks, &cfg);
-    let mut md = geloc_qa::report::markdown_summary(&checks)?;
+/// Write `DIR/checks.parquet` and `DIR/summary.md` (summary, notes, exceeded gates); returns
+/// the markdown and whether every gate passed.
+pub fn write_outputs(
+    out: &std::path::Path,
+    checks: &[PairCheck],
+    notes: &[String],
+    cfg: &QaConfig,
+) -> anyhow::Result<(String, bool)> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    geloc_qa::table::write_checks(&out.join("checks.parquet"), checks)?;
+    let fails = gate_failures(checks, cfg);
+    let mut md = geloc_qa::report::markdown_summary(checks)?;
+    const SHOWN: usize = 20;
+    if !notes.is_empty() {
+        md.push('\n');
+        for n in notes.iter().take(SHOWN) {
+            md.push_str(&format!("- {n}\n"));
+        }
+        if notes.len() > SHOWN {
+            md.push_str(&format!("- ... and {} more\n", notes.len() - SHOWN));
+        }
+        md.push('\n');
+    }
     for (f, got, max) in &fails {
         md.push_str(&format!(
             "GATE EXCEEDED: {} on {:.4} of pairs (allowed {max})\n",
@@ -238,8 +268,44 @@ pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
             got
         ));
     }
-    std::fs::write(args.out.join("summary.md"), &md)
-        .with_context(|| format!("writing {}", args.out.join("summary.md").display()))?;
+    let path = out.join("summary.md");
+    std::fs::write(&path, &md).with_context(|| format!("writing {}", path.display()))?;
+    Ok((md, fails.is_empty()))
+}
+
+/// The notes of a shard run, as summary lines.
+pub fn run_notes(run: &ShardRun) -> Vec<String> {
+    let skipped =
+        run.skipped.iter().map(|n| format!("skipped {} {}: {}", n.view_a, n.view_b, n.reason));
+    let mism = run
+        .mismatches
+        .iter()
+        .map(|n| format!("table_mismatch {} {}: {}", n.view_a, n.view_b, n.reason));
+    skipped.chain(mism).collect()
+}
+
+/// Run `geloc check`.
+pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
+    let cfg = config(args.config.as_ref())?;
+    let part = args.partition;
+    anyhow::ensure!(args.synth.synth.is_none() || part.is_all(), "--partition needs --shards");
+    let (checks, notes, raw) = match (&args.synth.synth, &args.shards) {
+        (Some(rig), _) => {
+            let c = check_synth(&args.synth, rig, args.sample, args.seed, &cfg)?;
+            (c, Vec::new(), ShardRun::default())
+        }
+        (None, Some(shards)) => {
+            let (p, n, seed, b) = (&args.pairs, args.sample, args.seed, args.bucket);
+            let mut run = check_shards_part(shards, p, n, seed, b, part, &cfg)?;
+            let notes = run_notes(&run);
+            let checks = std::mem::take(&mut run.checks);
+            (checks, notes, run)
+        }
+        (None, None) => anyhow::bail!("--shards or --synth is required"),
+    };
+    // A partition records its notes for `geloc merge check` (docs/SCALE.md).
+    super::merge::write_check_marker(&args.out, part, &raw)?;
+    let (md, pass) = write_outputs(&args.out, &checks, &notes, &cfg)?;
     print!("{md}");
-    Ok(if fails.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(super::EXIT_CHECK_FAILED) })
+    Ok(if pass { ExitCode::SUCCESS } else { ExitCode::from(super::EXIT_CHECK_FAILED) })
 }

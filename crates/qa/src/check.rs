@@ -143,9 +143,10 @@ pub struct PairCheck {
     pub corr_overlap_ab: f64,
     /// The same b->a.
     pub corr_overlap_ba: f64,
-    /// Overlap a->b recorded by the pair table the pair was compared with (NaN: none).
+    /// Overlap a->b recorded by the pair table the pair was compared with (NaN: no table
+    /// row, or not compared because a delivered view is cropped).
     pub table_overlap_ab: f64,
-    /// Overlap b->a recorded by the pair table (NaN: none).
+    /// Overlap b->a recorded by the pair table (NaN likewise).
     pub table_overlap_ba: f64,
     /// Points tested for depth consistency, both directions.
     pub tested: u32,
@@ -441,7 +442,8 @@ pub fn check_pair(
     Ok(out)
 }
 
-/// Smaller of the standard deviations of u / width and v / height (0 for fewer than 2).
+/// Geometric mean of the standard deviations of u / width and v / height (0 for fewer than
+/// 2): small for a patch, not for a strip along one image side (which constrains the pose).
 fn spread(pix: &[[f64; 2]], w: usize, h: usize) -> f64 {
     if pix.len() < 2 {
         return 0.0;
@@ -458,7 +460,7 @@ fn spread(pix: &[[f64; 2]], w: usize, h: usize) -> f64 {
         vu += (p[0] - mu).powi(2);
         vv += (p[1] - mv).powi(2);
     }
-    ((vu / n).sqrt() / w as f64).min((vv / n).sqrt() / h as f64)
+    ((vu / n).sqrt() / w as f64 * (vv / n).sqrt() / h as f64).sqrt()
 }
 
 /// Check many pairs in parallel; results in input order (deterministic for any thread count).

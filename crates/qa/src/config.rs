@@ -34,8 +34,8 @@ pub struct Thresholds {
     /// `degenerate_geometry` when the camera baseline is below this fraction of the median
     /// depth (translation direction undefined). Default 1e-3.
     pub min_baseline_ratio: f64,
-    /// `degenerate_geometry` when the correspondences' pixel spread (standard deviation of u
-    /// and of v, as a fraction of the image side) is below this. Default 0.05.
+    /// `degenerate_geometry` when the correspondences' pixel spread (geometric mean of the
+    /// standard deviations of u / width and v / height) is below this. Default 0.05.
     pub min_spread: f64,
     /// `failed_recovery` when the robust-mode rotation error exceeds this (degrees). Default 2.
     pub max_rot_err_deg: f64,

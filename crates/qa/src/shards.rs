@@ -3,7 +3,8 @@
 //! pair-table rows. Pairs are checked in parallel, each loading only its two views, so memory
 //! does not grow with the number of pairs; results are sorted by (view_a, view_b).
 //!
-//! A pair-table row (`geloc_pairs_v1`) is flagged [`Flag::TableMismatch`] when
+//! A pair-table row's views are `geloc_train::pair_table::row_key` (as `geloc build` resolves
+//! them). A row (`geloc_pairs_v1`) is flagged [`Flag::TableMismatch`] when
 //! * a view of the row is not in the shards (the row is kept, geometry not checked);
 //! * the shards serve none of the row's buckets for both views (checked at the largest bucket
 //!   both serve, if any);
@@ -16,6 +17,7 @@ use std::path::PathBuf;
 
 use geloc_core::Bucket;
 use geloc_pairs::table::PairRow;
+use geloc_train::pair_table::row_key;
 use geloc_train::{TrainSet, ViewInfo};
 use rayon::prelude::*;
 
@@ -159,8 +161,8 @@ fn run_one(
             Ok(Outcome::Checked(check_at(set, (&ia, &ib), short, None, cfg)?, None))
         }
         PairRequest::Table(row) => {
-            let ka = format!("{}/{}/{}", row.dataset, row.scene, row.view_a);
-            let kb = format!("{}/{}/{}", row.dataset, row.scene, row.view_b);
+            let ka = row_key(&row.dataset, &row.scene, &row.view_a);
+            let kb = row_key(&row.dataset, &row.scene, &row.view_b);
             let note = |reason: String| Note { view_a: ka.clone(), view_b: kb.clone(), reason };
             let mismatch = Flag::TableMismatch.bit();
             let (Some(a), Some(b)) = (set.find(&ka), set.find(&kb)) else {
@@ -188,9 +190,7 @@ fn run_one(
                     )),
                 ),
                 (None, None, None) => {
-                    let mut c = PairCheck::unchecked(&row.dataset, &row.scene, &ka, &kb, mismatch);
-                    c.table_overlap_ab = row.overlap_ab;
-                    c.table_overlap_ba = row.overlap_ba;
+                    let c = PairCheck::unchecked(&row.dataset, &row.scene, &ka, &kb, mismatch);
                     let n = note("no bucket served by both views".into());
                     return Ok(Outcome::Checked(c, Some(n)));
                 }
@@ -200,10 +200,6 @@ fn run_one(
             let entry = comparable
                 .then_some(TableEntry { overlap_ab: row.overlap_ab, overlap_ba: row.overlap_ba });
             let mut c = check_at(set, (&ia, &ib), short, entry, cfg)?;
-            if !comparable {
-                c.table_overlap_ab = row.overlap_ab;
-                c.table_overlap_ba = row.overlap_ba;
-            }
             let mut n = None;
             if let Some(reason) = bucket_note {
                 c.flags |= mismatch;
