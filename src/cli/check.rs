@@ -162,21 +162,10 @@ pub fn requests(set: &TrainSet, pairs: &[PathBuf]) -> anyhow::Result<Vec<PairReq
     Ok(out)
 }
 
-/// Check the pairs of a training-shard set (optionally a seeded sample of `n`).
+/// Check the pairs of a training-shard set (optionally a seeded sample of `n`) whose view a
+/// is in a scene of partition `part` (after sampling, so every partition samples the same
+/// list; docs/SCALE.md).
 pub fn check_shards(
-    shards: &PathBuf,
-    pairs: &[PathBuf],
-    n: Option<usize>,
-    seed: u64,
-    bucket: Option<usize>,
-    cfg: &QaConfig,
-) -> anyhow::Result<ShardRun> {
-    check_shards_part(shards, pairs, n, seed, bucket, geloc_core::Partition::ALL, cfg)
-}
-
-/// [`check_shards`] of the pairs whose view a is in a scene of partition `part` (after
-/// sampling, so every partition samples the same list; docs/SCALE.md).
-pub fn check_shards_part(
     shards: &PathBuf,
     pairs: &[PathBuf],
     n: Option<usize>,
@@ -296,7 +285,7 @@ pub fn run(args: CheckArgs) -> anyhow::Result<ExitCode> {
         }
         (None, Some(shards)) => {
             let (p, n, seed, b) = (&args.pairs, args.sample, args.seed, args.bucket);
-            let mut run = check_shards_part(shards, p, n, seed, b, part, &cfg)?;
+            let mut run = check_shards(shards, p, n, seed, b, part, &cfg)?;
             let notes = run_notes(&run);
             let checks = std::mem::take(&mut run.checks);
             (checks, notes, run)

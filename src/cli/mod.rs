@@ -10,6 +10,7 @@ mod build;
 mod check;
 mod demo;
 mod ingest;
+mod merge;
 mod pairs;
 mod partition;
 mod plan;
@@ -55,6 +56,8 @@ enum Command {
     Check(check::CheckArgs),
     /// Offline HTML QA report (inline SVG plots) and parquet tables from a check.
     Report(report::ReportArgs),
+    /// Combine the outputs of `--partition i/N` runs into a single run's (docs/SCALE.md).
+    Merge(merge::MergeArgs),
 }
 
 /// Run a parsed command line.
@@ -70,5 +73,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Plan(args) => plan::run(args),
         Command::Check(args) => check::run(args),
         Command::Report(args) => report::run(args),
+        Command::Merge(args) => merge::run(args),
     }
 }
