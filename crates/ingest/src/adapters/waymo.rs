@@ -37,7 +37,9 @@
 //! no range image (e.g. the real sample file) yields views without depth (`depth = None`,
 //! stored as `has_depth = 0`); a malformed range image turns that frame's views into skips
 //! (`bad_range_image`). Lidar points occluded from the camera but seen from the roof (the
-//! lidar–camera parallax) are not removed.
+//! lidar–camera parallax) are not removed. The range images' `camera_projection` channels are
+//! not used: they hold integer pixels of the *distorted*, rolling-shutter image, while the
+//! delivered image is the undistorted pinhole one.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
