@@ -6,6 +6,8 @@
 #       crop/resize, unprojection, correspondences) on the same views (target >= 10x).
 # Usage: scripts/bench_reader.sh [scenes] [frames] [batch] [rounds]
 # Env: BENCH_DIR (default: a temp dir), BENCH_VENV (default ~/.cache/geloc/venv-bench-reader),
+#      BENCH_SRC_W / BENCH_SRC_H: size of the synthetic source images (default 512x384, the
+#      DUSt3R loader's best case: nothing to resize; the shards always hold 512x384),
 #      CARGO_TARGET_DIR as usual.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,7 +25,7 @@ fi
 
 cargo build --release -p geloc-train --example bench_reader
 BIN=${CARGO_TARGET_DIR:-target}/release/examples/bench_reader
-RUST_JSON=$("$BIN" "$DIR" "$SCENES" "$FRAMES" "$BATCH" "$ROUNDS")
+RUST_JSON=$("$BIN" "$DIR" "$SCENES" "$FRAMES" "$BATCH" "$ROUNDS" "${BENCH_SRC_W:-512}" "${BENCH_SRC_H:-384}")
 PY_JSON=$(OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
     "$VENV/bin/python" scripts/bench_reader/dust3r_loader.py "$DIR/dust3r" 1000000 1)
 "$VENV/bin/python" - "$RUST_JSON" "$PY_JSON" <<'PY'
@@ -37,6 +39,7 @@ print(f"reader / Python DUSt3R-style loader, per core: {out['rust_over_python_pe
 print(f"decoded views per pair: {r['decoded_views_per_pair']:.2f} (batches of distinct views); "
       f"chain order ({r['chain_order_decoded_views_per_pair']:.2f} decodes per pair): "
       f"{r['reader_pairs_per_s_1thread_chain_order']:.1f} pairs/s")
-print(f"diagnostic: PIL (libjpeg-turbo) decode-only {p['pil_jpeg_decode_only_pairs_per_s_1core']:.1f} pairs/s "
-      f"vs the Rust decode-only bound {r['jpeg_decode_only_pairs_per_s_1thread']:.1f} pairs/s on the same JPEGs")
+print(f"diagnostic: PIL (libjpeg-turbo) decode-only of the loader's {r['source_size'][0]}x{r['source_size'][1]} JPEG files "
+      f"{p['pil_jpeg_decode_only_pairs_per_s_1core']:.1f} pairs/s; Rust (zune-jpeg) decode-only bound on the "
+      f"512x384 shard JPEGs {r['jpeg_decode_only_pairs_per_s_1thread']:.1f} pairs/s")
 PY

@@ -85,8 +85,9 @@ def correspondences(pts1, valid1, K2, pts2, valid2, c21, rel_tol=0.05):
         v = K2[1, 1] * x2[:, 1] / z + K2[1, 2]
     H, W = pts2.shape[:2]
     inside = v1 & (z > 0) & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
-    pu = np.clip(np.floor(u + 0.5), 0, W - 1).astype(np.int64)
-    pv = np.clip(np.floor(v + 0.5), 0, H - 1).astype(np.int64)
+    # Outside points (NaN where z2 = 0) get pixel 0; `inside` masks them below.
+    pu = np.clip(np.floor(np.where(inside, u, 0) + 0.5), 0, W - 1).astype(np.int64)
+    pv = np.clip(np.floor(np.where(inside, v, 0) + 0.5), 0, H - 1).astype(np.int64)
     g2 = pts2[4::8, 4::8]
     gv2 = valid2[4::8, 4::8]
     r2, c2 = np.minimum(pv // 8, g2.shape[0] - 1), np.minimum(pu // 8, g2.shape[1] - 1)

@@ -10,7 +10,7 @@
 //! run (consecutive pairs share views, decoded once per batch) is reported separately.
 //! Prints one JSON object.
 //!
-//! Usage: bench_reader OUT_DIR [scenes] [frames] [batch] [rounds]
+//! Usage: bench_reader OUT_DIR [scenes] [frames] [batch] [rounds] [src_width] [src_height]
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -27,11 +27,14 @@ use image::ImageDecoder;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let out = Path::new(
-        args.get(1).expect("usage: bench_reader OUT_DIR [scenes] [frames] [batch] [rounds]"),
-    );
+    let out =
+        Path::new(args.get(1).expect(
+            "usage: bench_reader OUT_DIR [scenes] [frames] [batch] [rounds] [src_w] [src_h]",
+        ));
     let num = |i: usize, d: usize| args.get(i).map_or(d, |s| s.parse().unwrap());
     let (scenes, frames, batch, rounds) = (num(2, 4), num(3, 16), num(4, 32), num(5, 3));
+    // Source (raw) image size; the shards always store the 512x384 canonical image.
+    let (src_w, src_h) = (num(6, 512), num(7, 384));
     let rigs = [Rig::Orbit, Rig::Indoor, Rig::Scattered, Rig::Drive];
     let source = SynthSource {
         scenes: (0..scenes)
@@ -41,8 +44,8 @@ fn main() {
                 data: Scene::generate(&SceneSpec::new(
                     rigs[i % rigs.len()],
                     frames,
-                    512,
-                    384,
+                    src_w,
+                    src_h,
                     100 + i as u64,
                 ))
                 .unwrap(),
@@ -121,7 +124,7 @@ fn main() {
     let decode_1 = n as f64 / t.elapsed().as_secs_f64();
     let jpeg_bytes: usize = jpegs.iter().map(Vec::len).sum();
     println!(
-        "{{\"views\": {}, \"pairs\": {}, \"batch\": {batch}, \"rounds\": {rounds}, \
+        "{{\"source_size\": [{src_w}, {src_h}], \"views\": {}, \"pairs\": {}, \"batch\": {batch}, \"rounds\": {rounds}, \
          \"threads_all\": {}, \"build_seconds\": {build_s:.3}, \"mean_jpeg_bytes\": {}, \
          \"reader_pairs_per_s_1thread\": {reader_1:.1}, \"jpeg_decode_only_pairs_per_s_1thread\": {decode_1:.1}, \
          \"reader_over_decode_bound\": {:.3}, \"reader_pairs_per_s_all_threads\": {reader_all:.1}, \
