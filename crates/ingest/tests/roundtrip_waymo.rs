@@ -248,11 +248,12 @@ fn synthetic_round_trip() {
     assert!(pose_max < 1e-9, "pose error {pose_max}");
     assert!(st.pixels > 20 * 200, "too few lidar pixels: {}", st.pixels);
     // Points behind the visible surface are lidar-camera parallax (the roof lidar sees
-    // surfaces the cameras do not; the adapter does not remove them, see its module docs):
-    // a few percent. Points in front of it are physically impossible for correct geometry
-    // except on sub-pixel silhouettes (trunks, sphere rims) the 3x3 centres miss.
+    // surfaces the cameras do not) that the adapter's lidar-surface visibility test missed:
+    // 2.1% of lidar pixels without that test, 0.7% with it (seed 11). Points in front of it
+    // are physically impossible for correct geometry except on sub-pixel silhouettes
+    // (trunks, sphere rims) the 3x3 centres miss.
     let behind = st.outside - st.in_front;
-    assert!((behind as f64) < 0.05 * st.pixels as f64, "{behind} behind");
+    assert!((behind as f64) < 0.015 * st.pixels as f64, "{behind} behind");
     assert!((st.in_front as f64) < 0.005 * st.pixels as f64, "{} in front", st.in_front);
     assert!(st.inside_rel_excess < 1e-5);
     assert!(rel_med < 1e-2, "median {rel_med}");

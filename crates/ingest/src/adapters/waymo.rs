@@ -37,7 +37,9 @@
 //! no range image (e.g. the real sample file) yields views without depth (`depth = None`,
 //! stored as `has_depth = 0`); a malformed range image turns that frame's views into skips
 //! (`bad_range_image`). Lidar points occluded from the camera but seen from the roof (the
-//! lidar–camera parallax) are not removed. The range images' `camera_projection` channels are
+//! lidar–camera parallax) are removed when they lie behind the lidar's own surface
+//! reconstructed from neighbouring returns ([`crate::formats::waymo_camera::remove_hidden`]);
+//! occluders too thin to form a surface patch are not caught. The range images' `camera_projection` channels are
 //! not used: they hold integer pixels of the *distorted*, rolling-shutter image, while the
 //! delivered image is the undistorted pinhole one.
 
@@ -53,7 +55,9 @@ use crate::adapter::{
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::image_size::ImageEncoding;
 use crate::formats::tfrecord::TfRecordReader;
-use crate::formats::waymo_camera::{is_distorted, project_depth, undistort};
+use crate::formats::waymo_camera::{
+    is_distorted, project_depth, remove_hidden, surface_zbuffer, undistort,
+};
 use crate::formats::waymo_lidar::{frame_points, LidarPoints};
 use crate::formats::waymo_proto::{decode_frame, CameraImage, Context, Frame, Transform};
 use crate::limits::Limits;
@@ -267,7 +271,10 @@ fn camera_view(
     let depth: Option<DepthMap> = if lidar.points.is_empty() {
         None
     } else {
-        Some(project_depth(&lidar.points, &pose, &k, w as usize, h as usize).0)
+        let (w, h) = (w as usize, h as usize);
+        let (mut d, _) = project_depth(&lidar.points, &pose, &k, w, h);
+        remove_hidden(&mut d, &surface_zbuffer(lidar, &pose, &k, w, h));
+        Some(d)
     };
     Ok(RawView {
         dataset: NAME,

@@ -8,12 +8,16 @@
 //! pixels whose source falls outside the image are black. Projection: a point is kept when
 //! its camera-frame z exceeds [`MIN_Z`]; pixel `(round(u), round(v))` of the pinhole
 //! projection receives it, and the nearest point wins (a z-buffer, unlike DUSt3R's
-//! last-write-wins). Unfilled pixels stay 0 (invalid).
+//! last-write-wins). Unfilled pixels stay 0 (invalid). Visibility: the lidar's own surface
+//! (triangles of neighbouring range-image returns) is rasterised into the camera
+//! ([`surface_zbuffer`]) and points clearly behind it are removed ([`remove_hidden`]): the roof
+//! lidar sees surfaces the cameras cannot (parallax), which a per-pixel z-buffer misses.
 
 use geloc_core::convert::waymo::Distortion;
 use geloc_core::{DepthMap, Intrinsics, WorldFromCam};
 use nalgebra::Point3;
 
+use crate::formats::waymo_lidar::LidarPoints;
 use crate::store::Rgb8;
 
 /// Nearest camera-frame depth (metres) a lidar point may have to be projected.
@@ -98,6 +102,137 @@ pub fn project_depth(
     (depth, filled)
 }
 
+/// Three neighbouring range-image returns whose ranges differ by at most this factor are taken
+/// as one surface patch (larger spreads are depth discontinuities and occlude nothing).
+pub const SURFACE_RANGE_RATIO: f32 = 1.1;
+/// A projected point farther than `surface * (1 + VISIBILITY_SLACK) + VISIBILITY_SLACK_M` is
+/// hidden behind the lidar surface.
+pub const VISIBILITY_SLACK: f64 = 0.02;
+/// Absolute part of the visibility slack, metres.
+pub const VISIBILITY_SLACK_M: f64 = 0.05;
+
+/// The nearest z of the lidar's own surface (range-image triangles of neighbouring returns,
+/// columns wrapping around in azimuth) at each pixel centre of a pinhole camera;
+/// `f32::INFINITY` where no patch covers the pixel. Triangles with a vertex behind [`MIN_Z`]
+/// or a bounding box over an eighth of the image are skipped.
+pub fn surface_zbuffer(
+    lidar: &LidarPoints,
+    world_from_cam: &WorldFromCam,
+    k: &Intrinsics,
+    w: usize,
+    h: usize,
+) -> Vec<f32> {
+    let cam_from_world = world_from_cam.inverse();
+    let proj: Vec<Option<[f64; 3]>> = lidar
+        .points
+        .iter()
+        .map(|p| {
+            let q = cam_from_world.apply(p);
+            (q.z > MIN_Z).then(|| [k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy, q.z])
+        })
+        .collect();
+    let mut zbuf = vec![f32::INFINITY; w * h];
+    let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
+    for g in &lidar.grids {
+        for i in 0..g.height.saturating_sub(1) {
+            for j in 0..g.width {
+                let jn = (j + 1) % g.width;
+                let quad = [g.get(i, j), g.get(i, jn), g.get(i + 1, j), g.get(i + 1, jn)];
+                for tri in [[0, 1, 2], [1, 3, 2]] {
+                    let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]])
+                    else {
+                        continue;
+                    };
+                    let (lo, hi) = (a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1));
+                    if hi > lo * SURFACE_RANGE_RATIO {
+                        continue;
+                    }
+                    let get = |v: (u32, f32)| proj.get(v.0 as usize).copied().flatten();
+                    if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
+                        raster(&mut zbuf, w, h, [pa, pb, pc], max_extent);
+                    }
+                }
+            }
+        }
+    }
+    zbuf
+}
+
+/// Min-z rasterisation of one screen-space triangle (1/z interpolated linearly).
+fn raster(zbuf: &mut [f32], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f64) {
+    let umin = t[0][0].min(t[1][0]).min(t[2][0]);
+    let umax = t[0][0].max(t[1][0]).max(t[2][0]);
+    let vmin = t[0][1].min(t[1][1]).min(t[2][1]);
+    let vmax = t[0][1].max(t[1][1]).max(t[2][1]);
+    if umax - umin > max_extent || vmax - vmin > max_extent {
+        return;
+    }
+    let (x0, x1) = (umin.ceil().max(0.0), umax.floor().min(w as f64 - 1.0));
+    let (y0, y1) = (vmin.ceil().max(0.0), vmax.floor().min(h as f64 - 1.0));
+    if x0 > x1 || y0 > y1 {
+        return;
+    }
+    let area =
+        (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
+    if area.abs() < 1e-12 {
+        return;
+    }
+    for y in y0 as usize..=y1 as usize {
+        for x in x0 as usize..=x1 as usize {
+            let (px, py) = (x as f64, y as f64);
+            let edge = |a: [f64; 3], b: [f64; 3]| {
+                (b[0] - a[0]) * (py - a[1]) - (px - a[0]) * (b[1] - a[1])
+            };
+            let l0 = edge(t[1], t[2]) / area;
+            let l1 = edge(t[2], t[0]) / area;
+            let l2 = edge(t[0], t[1]) / area;
+            if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
+                continue;
+            }
+            let inv = l0 / t[0][2] + l1 / t[1][2] + l2 / t[2][2];
+            let z = (1.0 / inv) as f32;
+            let cell = &mut zbuf[y * w + x];
+            if z < *cell {
+                *cell = z;
+            }
+        }
+    }
+}
+
+/// Zeroes the depths that lie behind the lidar surface (`surface` from [`surface_zbuffer`]:
+/// points the roof lidar saw but the camera cannot, the lidar–camera parallax); returns how
+/// many were removed. A point is hidden only when it is behind the surface at every pixel
+/// centre of its 3x3 neighbourhood (the point may sit anywhere within its pixel, and an
+/// uncovered neighbour means it may be seen past an occluder's edge).
+pub fn remove_hidden(depth: &mut DepthMap, surface: &[f32]) -> usize {
+    let (w, h) = (depth.width(), depth.height());
+    if surface.len() != w * h {
+        return 0;
+    }
+    let mut removed = 0;
+    let data = depth.data_mut();
+    for y in 0..h {
+        for x in 0..w {
+            let d = f64::from(data[y * w + x]);
+            if d <= 0.0 {
+                continue;
+            }
+            let mut far = 0.0f32;
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    far = far.max(surface[yy * w + xx]);
+                }
+            }
+            if far.is_finite() && d > f64::from(far) * (1.0 + VISIBILITY_SLACK) + VISIBILITY_SLACK_M
+            {
+                data[y * w + x] = 0.0;
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,6 +253,33 @@ mod tests {
         assert_eq!(d.get(2, 1), Some(2.0));
         assert_eq!(d.get(0, 2), Some(3.0));
         assert_eq!(d.get(0, 1), None);
+    }
+
+    #[test]
+    fn points_behind_the_lidar_surface_are_removed() {
+        use crate::formats::waymo_lidar::RangeGrid;
+        // A 3x3-return wall at z = 5 covering the image centre, one return far behind it.
+        let k = Intrinsics::new(10.0, 10.0, 5.0, 5.0).unwrap();
+        let mut points = Vec::new();
+        let mut cells = Vec::new();
+        for r in 0..3 {
+            for c in 0..3 {
+                cells.push(Some((points.len() as u32, 5.0f32)));
+                points.push(Point3::new(-2.0 + 2.0 * c as f64, -2.0 + 2.0 * r as f64, 5.0));
+            }
+        }
+        let grid = RangeGrid { height: 3, width: 3, cells };
+        let lidar = LidarPoints { points, lasers_used: 1, with_pixel_pose: 0, grids: vec![grid] };
+        let pose = WorldFromCam::identity();
+        let surf = surface_zbuffer(&lidar, &pose, &k, 11, 11);
+        assert!((surf[5 * 11 + 5] - 5.0).abs() < 1e-5, "{}", surf[5 * 11 + 5]);
+        assert!(surf[0].is_infinite());
+        let behind = [Point3::new(0.2, 0.0, 10.0), Point3::new(-0.4, 0.0, 5.04)];
+        let (mut d, n) = project_depth(&behind, &pose, &k, 11, 11);
+        assert_eq!(n, 2);
+        assert_eq!(remove_hidden(&mut d, &surf), 1);
+        assert_eq!(d.get(5, 5), None);
+        assert_eq!(d.get(4, 5), Some(5.04));
     }
 
     #[test]

@@ -30,6 +30,29 @@ pub struct LidarPoints {
     pub lasers_used: usize,
     /// Of those, lasers placed with a per-pixel pose image.
     pub with_pixel_pose: usize,
+    /// The range-image grid of each laser used (for surface reconstruction).
+    pub grids: Vec<RangeGrid>,
+}
+
+/// Which point each range-image cell produced.
+#[derive(Debug, Clone, Default)]
+pub struct RangeGrid {
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+    /// Per cell (row-major): index into [`LidarPoints::points`] and the range, or `None`.
+    pub cells: Vec<Option<(u32, f32)>>,
+}
+
+impl RangeGrid {
+    /// The cell at (row, col), if it holds a return.
+    pub fn get(&self, row: usize, col: usize) -> Option<(u32, f32)> {
+        if row >= self.height || col >= self.width {
+            return None;
+        }
+        self.cells.get(row * self.width + col).copied().flatten()
+    }
 }
 
 /// The inclinations of a laser's `height` rows, top row first.
@@ -160,6 +183,7 @@ pub fn frame_points(
             .unzip();
         limits.check_items("lidar points", out.points.len() as u64 + (h * w) as u64)?;
         out.points.reserve(h * w / 2);
+        let mut grid = RangeGrid { height: h, width: w, cells: vec![None; h * w] };
         for (i, inc) in incl.iter().enumerate() {
             let (si, ci) = inc.sin_cos();
             for j in 0..w {
@@ -180,9 +204,13 @@ pub fn frame_points(
                 };
                 let pr: Matrix3<f64> = pose.fixed_view::<3, 3>(0, 0).into();
                 let pt: Vector3<f64> = pose.fixed_view::<3, 1>(0, 3).into();
+                let idx = u32::try_from(out.points.len())
+                    .map_err(|_| ErrorKind::Invalid("more than 2^32 lidar points".into()))?;
+                grid.cells[cell] = Some((idx, r as f32));
                 out.points.push(Point3::from(pr * p_v + pt));
             }
         }
+        out.grids.push(grid);
         out.lasers_used += 1;
         out.with_pixel_pose += usize::from(pose_image.is_some());
     }
