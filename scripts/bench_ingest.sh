@@ -7,33 +7,46 @@
 # medians over R runs: views/s of ingest and of the bound, their ratio (target <= 1.3x) and the
 # core-scaling ratio (views/s on all cores / on 1 core).
 #
-# Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [DATASET ...]
-#        (defaults: 4 scenes x 8 frames at each layout's default size, 3 runs, all datasets)
+# Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--driver bin|example]
+#                                    [DATASET ...]
+#        (defaults: 4 scenes x 8 frames at each layout's default size, 3 runs, all datasets;
+#        --driver example runs the same library calls through crates/ingest/examples/ingest_run.rs
+#        instead of the `geloc` binary, which needs fewer crates built)
 # Env:   CARGO_TARGET_DIR (default ~/.cache/geloc/target), GELOC_BENCH_PROFILE (default
 #        release), BENCH_DIR (default a temporary directory, removed at the end).
 set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 PROFILE="${GELOC_BENCH_PROFILE:-release}"
-SCENES=4 FRAMES=8 RUNS=3
+SCENES=4 FRAMES=8 RUNS=3 DRIVER=bin
 DATASETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenes) SCENES="$2"; shift 2 ;;
     --frames) FRAMES="$2"; shift 2 ;;
     --runs) RUNS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    --driver) DRIVER="$2"; shift 2 ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
 [ ${#DATASETS[@]} -gt 0 ] || DATASETS=(arkitscenes blendedmvs co3d habitat megadepth \
   realestate10k scannetpp staticthings3d waymo wildrgbd)
 
-(cd "$ROOT" && cargo build --quiet --profile "$PROFILE" --bin geloc \
-  && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example codec_bound)
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
-GELOC="$CARGO_TARGET_DIR/$dir/geloc"
 BOUND="$CARGO_TARGET_DIR/$dir/examples/codec_bound"
+if [ "$DRIVER" = bin ]; then
+  (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" --bin geloc)
+  GELOC="$CARGO_TARGET_DIR/$dir/geloc"
+  synth() { "$GELOC" synth --layout "$1" --scenes "$SCENES" --frames "$FRAMES" --seed 1 --out "$2"; }
+  run_ingest() { "$GELOC" ingest --dataset "$1" --root "$2" --out "$3" --threads "$4" --quiet; }
+else
+  (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example ingest_run)
+  RUN="$CARGO_TARGET_DIR/$dir/examples/ingest_run"
+  synth() { "$RUN" synth "$1" "$SCENES" "$FRAMES" "$2"; }
+  run_ingest() { "$RUN" ingest "$1" "$2" "$3" "$4"; }
+fi
+(cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example codec_bound)
 WORK="${BENCH_DIR:-$(mktemp -d)}"
 [ -n "${BENCH_DIR:-}" ] || trap 'rm -rf "$WORK"' EXIT
 mkdir -p "$WORK"
@@ -45,18 +58,17 @@ ingest_time() { # dataset root threads
     rm -rf "$WORK/store"
     local t0 t1
     t0=$(date +%s.%N)
-    "$GELOC" ingest --dataset "$1" --root "$2" --out "$WORK/store" --threads "$3" --quiet \
-      > /dev/null
+    run_ingest "$1" "$2" "$WORK/store" "$3" > /dev/null
     t1=$(date +%s.%N)
-    echo "$t1 - $t0" | bc -l
+    awk -v a="$t1" -v b="$t0" 'BEGIN { printf "%.6f\n", a - b }'
   done | median
 }
 bound_time() { # root store threads
   "$BOUND" --root "$1" --store "$2" --threads "$3" --runs "$RUNS" \
     | sed -n 's/.*median_s=\([0-9.]*\).*/\1/p'
 }
-rate() { echo "scale=1; $1 / $2" | bc -l; }
-ratio() { echo "scale=2; $1 / $2" | bc -l; }
+rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 
 CORES=$(nproc)
 echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs);" \
@@ -69,8 +81,7 @@ echo "|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
   raw="$WORK/$ds"
   rm -rf "$raw"
-  if ! "$GELOC" synth --layout "$ds" --scenes "$SCENES" --frames "$FRAMES" --seed 1 \
-      --out "$raw" > /dev/null 2>&1; then
+  if ! synth "$ds" "$raw" > /dev/null 2>&1; then
     echo "| $ds | (skipped: \`geloc synth --layout $ds\` is not registered) | | | | | | | | |"
     continue
   fi
@@ -86,5 +97,5 @@ for ds in "${DATASETS[@]}"; do
   rm -rf "$raw" "$WORK/store"
 done
 echo
-echo "ingest time is the wall time of the whole \`geloc ingest\` process (start-up, listing,"
+echo "driver: $DRIVER. ingest time is the wall time of the whole ingest process (start-up, listing,"
 echo "journal, shard files, fsync, manifest); the bound times only its codec work."
