@@ -144,6 +144,10 @@ impl<'a> DslrReader<'a> {
                 format!("mask is {}x{}, image is {w}x{h}", mask.width, mask.height),
             ));
         }
+        // The undistortion map (16 bytes per pixel) is the largest allocation.
+        limits
+            .array_bytes(&[u64::from(w), u64::from(h)], 16)
+            .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
         let k = self.plan(cam)?.0;
         let map = self.plans.get(&cam.id).and_then(|r| r.as_ref().ok()).and_then(|p| p.1.as_ref());
         let (rgb, mask_u) = match map {

@@ -115,7 +115,10 @@ pub(crate) fn iphone_view(
         None => None,
         Some((path, dw, dh, data)) => {
             let (wu, hu) = (w as usize, h as usize);
-            if dw * hu != dh * wu {
+            limits
+                .array_bytes(&[u64::from(w), u64::from(h)], 4)
+                .map_err(|e| Fault::new(&path, "bad_depth", e))?;
+            if dw == 0 || dh == 0 || dw * hu != dh * wu {
                 return Err(Fault::new(
                     &path,
                     "depth_size_mismatch",
