@@ -177,6 +177,15 @@ fn scannetpp_round_trip_iphone_and_dslr() {
         assert!(mis < 0.02, "validity mismatch {mis}");
         assert!(px > 4 * 320 * 213 / 2, "{px}");
         assert!(dn > 100 && dmed < 1e-3, "DSLR cross-frame {dmed} over {dn}");
+        // Across devices: DSLR i, iPhone i, DSLR i + 1, ... (views 2i + 1 and 2i of one walk).
+        let mixed: Vec<RawView> =
+            owned.iter().zip(&iv).flat_map(|(d, i)| [d.clone(), i.clone()]).collect();
+        let (xmed, xn) = cross_frame(&mixed);
+        println!(
+            "scannetpp {} dslr <-> iphone cross-frame median rel = {xmed:.3e} over {xn} px",
+            sc.name
+        );
+        assert!(xn > 100 && xmed < bound, "cross-device {xmed} over {xn}");
     }
 }
 
@@ -196,7 +205,7 @@ fn scannetpp_dslr_undistorted_image_matches_pinhole_render() {
     let r = read_scene(&a, &sc);
     let (w, h) = dslr_size(320);
     let ddir = dir.path().join("data").join(scene_id(0)).join("dslr");
-    let (mut und_err, mut raw_err, mut n) = (0.0f64, 0.0f64, 0usize);
+    let (mut und_err, mut raw_err, mut shifted_err, mut n) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     for (i, v) in r.views.iter().filter(|v| is_dslr(&v.frame_id)).enumerate() {
         assert_eq!(v.rgb.encoding, geloc_ingest::formats::image_size::ImageEncoding::Png);
         let und = rgb_of(v);
@@ -221,20 +230,31 @@ fn scannetpp_dslr_undistorted_image_matches_pinhole_render() {
                     dir: pose.apply_vector(&Vector3::new(a, b, 1.0)),
                 };
                 let want = shade(&scene, &ray);
+                // The upstream bug: K taken +0.5 px off (COLMAP convention read as OpenCV).
+                let (a2, b2) = ((x as f64 - k.cx - 0.5) / k.fx, (y as f64 - k.cy - 0.5) / k.fy);
+                let ray2 = Ray {
+                    origin: Point3::from(pose.translation()),
+                    dir: pose.apply_vector(&Vector3::new(a2, b2, 1.0)),
+                };
+                let bug = shade(&scene, &ray2);
                 let p = 3 * (y * w + x);
                 for c in 0..3 {
                     und_err += (f64::from(und[p + c]) - f64::from(want[c])).abs();
                     raw_err += (f64::from(raw[p + c]) - f64::from(want[c])).abs();
+                    shifted_err += (f64::from(und[p + c]) - f64::from(bug[c])).abs();
                 }
                 n += 3;
             }
         }
     }
-    let (und_err, raw_err) = (und_err / n as f64, raw_err / n as f64);
+    let (und_err, raw_err, shifted_err) =
+        (und_err / n as f64, raw_err / n as f64, shifted_err / n as f64);
     println!(
         "scannetpp dslr undistorted vs exact pinhole render: mean |error| = {und_err:.3} \
-         (8-bit levels, {n} samples; JPEG q95 + bilinear); distorted image as is: {raw_err:.3}"
+         (8-bit levels, {n} samples; JPEG q95 + bilinear); distorted image as is: {raw_err:.3}; \
+         vs a render with K +0.5 px (the upstream bug): {shifted_err:.3}"
     );
+    assert!(shifted_err > und_err * 1.1, "K must be the pixel-centre one: {shifted_err}");
     assert!(und_err < 6.0, "{und_err}");
     assert!(raw_err > 3.0 * und_err, "undistortion must matter: {raw_err} vs {und_err}");
 }
