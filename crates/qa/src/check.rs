@@ -218,6 +218,9 @@ struct Direction {
     valid: usize,
     tested: usize,
     consistent: usize,
+    /// Inconsistent tested points in front of the other view's surface (`z < d`): free-space
+    /// violations, impossible for correct geometry. Points behind it are occluded, not wrong.
+    in_front: usize,
     /// Relative errors of the tested points.
     errors: Vec<f64>,
 }
@@ -288,6 +291,8 @@ fn direction(src: &GridView, dst: &GridView, pose: &Cam2FromCam1, cfg: &QaConfig
         let e = (q.z - depth).abs() / depth;
         if e <= t.rel_tol {
             d.consistent += 1;
+        } else if q.z < depth {
+            d.in_front += 1;
         }
         d.errors.push(e);
     }
@@ -364,8 +369,11 @@ pub fn check_pair(
     out.in_grid_ba = ratio(ba.tested, ba.valid);
     let tested = ab.tested + ba.tested;
     out.tested = u32::try_from(tested).unwrap_or(u32::MAX);
-    if tested > 0 {
-        out.depth_consistency = ratio(ab.consistent + ba.consistent, tested);
+    // Occlusion-aware: points behind the other view's surface are occluded there and say
+    // nothing about the geometry; consistent points against free-space violations do.
+    let decided = ab.consistent + ba.consistent + ab.in_front + ba.in_front;
+    if decided > 0 {
+        out.depth_consistency = ratio(ab.consistent + ba.consistent, decided);
     }
     let consistent_errs: Vec<f64> =
         ab.errors.iter().chain(&ba.errors).copied().filter(|e| *e <= t.rel_tol).collect();
@@ -374,9 +382,10 @@ pub fn check_pair(
     if out.in_grid_ab.min(out.in_grid_ba) < t.min_overlap {
         set(Flag::LowOverlap);
     }
-    if tested >= t.min_tested
+    let median_applies = out.overlap_ab.min(out.overlap_ba) >= t.min_overlap_for_median;
+    if decided >= t.min_tested
         && (out.depth_consistency < t.min_consistency
-            || !(out.median_rel_depth_err <= t.max_median_rel_err))
+            || (median_applies && !(out.median_rel_depth_err <= t.max_median_rel_err)))
     {
         set(Flag::InconsistentDepth);
     }

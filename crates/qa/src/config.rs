@@ -20,12 +20,19 @@ pub struct Thresholds {
     /// `low_overlap` when the fraction of valid points that land on the other view's grid
     /// (either direction) is below this. Default 0.05.
     pub min_overlap: f64,
-    /// `inconsistent_depth` when the bidirectional depth-consistency ratio is below this.
-    /// Default 0.5 (occlusions make clean pairs score 0.68-0.85 on the synthetic orbit rig).
+    /// `inconsistent_depth` when the occlusion-aware depth-consistency ratio (consistent /
+    /// (consistent + in front of the other view's surface), both directions) is below this.
+    /// Default 0.9 (clean pairs of every demo dataset score 0.97-1.0).
     pub min_consistency: f64,
     /// `inconsistent_depth` when the median relative depth error of the consistent points is
-    /// above this. Default 0.01 (real depth is noisy; exact synthetic depth gives ~1e-6).
+    /// above this (pairs with overlap >= `min_overlap_for_median` only). Default 0.01 (real
+    /// depth is noisy; exact synthetic depth gives ~3e-8, a principal point 10 px off 1e-2 to
+    /// 2e-2 on the orbit rig).
     pub max_median_rel_err: f64,
+    /// The median criterion applies when both overlaps (consistent / valid) are at least this:
+    /// in lower-overlap pairs, points occluded by less than `rel_tol` dominate the consistent
+    /// set (clean demo pairs with overlap <= 0.10 reach medians of 0.028). Default 0.2.
+    pub min_overlap_for_median: f64,
     /// Fewer tested points than this in total make the consistency statistics void (no
     /// `inconsistent_depth` flag). Default 30.
     pub min_tested: usize,
@@ -65,8 +72,9 @@ impl Default for Thresholds {
             rel_tol: 0.05,
             edge_ratio: 1.2,
             min_overlap: 0.05,
-            min_consistency: 0.5,
+            min_consistency: 0.9,
             max_median_rel_err: 0.01,
+            min_overlap_for_median: 0.2,
             min_tested: 30,
             gcr_min: 50,
             min_baseline_ratio: 1e-3,
@@ -193,12 +201,13 @@ impl QaConfig {
         let t = &self.thresholds;
         let p = &self.perturbation;
         let g = &self.gates;
-        let checks: [(&str, f64, f64, f64); 23] = [
+        let checks: [(&str, f64, f64, f64); 24] = [
             ("thresholds.rel_tol", t.rel_tol, 0.0, 1.0),
             ("thresholds.edge_ratio", t.edge_ratio, 1.0, f64::MAX),
             ("thresholds.min_overlap", t.min_overlap, 0.0, 1.0),
             ("thresholds.min_consistency", t.min_consistency, 0.0, 1.0),
             ("thresholds.max_median_rel_err", t.max_median_rel_err, 0.0, f64::MAX),
+            ("thresholds.min_overlap_for_median", t.min_overlap_for_median, 0.0, 1.0),
             ("thresholds.min_baseline_ratio", t.min_baseline_ratio, 0.0, f64::MAX),
             ("thresholds.min_spread", t.min_spread, 0.0, 1.0),
             ("thresholds.max_rot_err_deg", t.max_rot_err_deg, 0.0, 180.0),
