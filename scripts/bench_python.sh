@@ -177,6 +177,10 @@ print(json.dumps(out))
 PY
 )
 
+# The Rust reader again after the Python runs (the machine's load drifts): the table uses the
+# mean of the two runs and prints both.
+RUST_JSON2=$("$BIN" "$DIR/again" "$SCENES" "$FRAMES" "$BATCH" "$ROUNDS")
+
 # The batches again with all cores (rayon default), for scale.
 GELOC_ALL_JSON=$("$GVENV/bin/python" - "$DIR" <<'PY'
 import json, os, sys, time
@@ -216,15 +220,17 @@ print(json.dumps(out))
 PY
 )
 
-"$GVENV/bin/python" - "$RUST_JSON" "$DUST_JSON" "$GELOC_JSON" "$GELOC_ALL_JSON" "$PL_JSON" <<'PY'
+"$GVENV/bin/python" - "$RUST_JSON" "$DUST_JSON" "$GELOC_JSON" "$GELOC_ALL_JSON" "$PL_JSON" "$RUST_JSON2" <<'PY'
 import json, sys
-r, d, g, ga, pl = (json.loads(a) for a in sys.argv[1:6])
+r, d, g, ga, pl, r2 = (json.loads(a) for a in sys.argv[1:7])
 out = {**r, **d, **g, **ga, **pl}
-rust = r["reader_pairs_per_s_1thread"]
+runs = [r["reader_pairs_per_s_1thread"], r2["reader_pairs_per_s_1thread"]]
+out["rust_reader_runs_pairs_per_s_1thread"] = runs
+rust = sum(runs) / 2
 dust = d["python_pairs_per_s_1core"]
 print(json.dumps(out, indent=2))
 rows = [
-    ("Rust batch reader (1 thread)", rust, "", ""),
+    (f"Rust batch reader (1 thread; mean of {runs[0]:.1f} before, {runs[1]:.1f} after)", rust, "", ""),
     ("geloc.Reader.read_pairs from Python (1 thread)", g["py_reader_batches_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
     ("geloc.PairDataset + collate (DUSt3R dicts, 1 thread)", g["py_dataset_collate_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
     ("DUSt3R-style Python loader (PIL + numpy, 1 core)", dust, "", ""),
