@@ -256,6 +256,14 @@ fn check_camera(
     Ok(())
 }
 
+/// Camera parameters (focal lengths, principal point, distortion) must be finite.
+fn finite_params(params: &[f64]) -> Result<(), ErrorKind> {
+    match params.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(ErrorKind::Invalid(format!("camera param {i} is {}", params[i]))),
+        None => Ok(()),
+    }
+}
+
 /// Parses `cameras.txt`.
 pub fn parse_cameras_text(text: &str, limits: &Limits) -> Result<BTreeMap<u32, Camera>, ErrorKind> {
     let mut out = BTreeMap::new();
@@ -270,6 +278,7 @@ pub fn parse_cameras_text(text: &str, limits: &Limits) -> Result<BTreeMap<u32, C
         let params =
             t.take(17).map(|s| num::<f64>(Some(s), ln, "PARAMS")).collect::<Result<Vec<_>, _>>()?;
         check_camera(model, params.len(), w, h, limits)
+            .and_then(|()| finite_params(&params))
             .map_err(|e| ErrorKind::line(ln, e.to_string()))?;
         insert_unique(
             &mut out,
@@ -414,6 +423,7 @@ pub fn parse_cameras_bin(buf: &[u8], limits: &Limits) -> Result<BTreeMap<u32, Ca
         let params = (0..model.num_params())
             .map(|_| r.f64_le("camera params"))
             .collect::<Result<Vec<_>, _>>()?;
+        finite_params(&params).map_err(|e| ErrorKind::Invalid(format!("camera {id}: {e}")))?;
         insert_unique(
             &mut out,
             id,

@@ -83,6 +83,14 @@ pub fn parse_pfm(buf: &[u8], limits: &Limits) -> Result<PfmImage, ErrorKind> {
         needed: nbytes as u64,
         available: buf.len().saturating_sub(pos) as u64,
     })?;
+    // Like LMB's reference reader (`np.fromfile` + `reshape`): the data fills the file exactly,
+    // so a header declaring too few rows is an error, not a silent crop.
+    if buf.len() > pos + nbytes {
+        return Err(ErrorKind::Invalid(format!(
+            "{} trailing bytes after the {width}x{height}x{channels} data",
+            buf.len() - pos - nbytes
+        )));
+    }
     let little_endian = scale < 0.0;
     let (w, h) = (width as usize, height as usize);
     let row = w * channels;
