@@ -1,0 +1,11 @@
+//! Fuzz target: `formats::traj::parse_traj` (ARKitScenes trajectory). Any bytes must give `Ok` or `Err`, never a panic, a hang or an
+//! allocation beyond [`common::limits`].
+#![no_main]
+
+mod common;
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let _ = geloc_ingest::formats::traj::parse_traj(&common::text(data), &common::limits());
+});
