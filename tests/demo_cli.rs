@@ -1,6 +1,7 @@
 //! `geloc demo` end to end at a tiny size: the outputs exist and agree with each other (layout
-//! frames = store views + counted skips, pair tables, plan, training shards that verify), and
-//! two runs with the same seed give byte-identical training shards.
+//! frames = store views + counted skips, pair tables, plan, training shards that verify, the
+//! QA stage's checks and report with its parquet tables), and two runs with the same seed give
+//! byte-identical training shards, summary, plan, checks and report (HTML and tables).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
@@ -108,6 +109,51 @@ fn demo_outputs_are_consistent_and_deterministic() {
         assert_eq!(s["pairs"].as_array().unwrap().len(), 4);
     }
 
+    // Stage 6: the checker's table and the QA report with its tables.
+    assert!(stdout.contains("QA report: "), "{stdout}");
+    let qa = a.join("qa");
+    let checks = geloc_qa::table::read_checks(&qa.join("checks.parquet")).unwrap();
+    let checked: u64 = datasets.values().filter_map(|r| r["pairs_checked"].as_u64()).sum();
+    assert_eq!(checks.len() as u64, checked);
+    assert_eq!(summary["qa"]["pairs_checked"].as_u64().unwrap(), checked);
+    assert!(checked > 0);
+    for (ds, row) in datasets {
+        if let Some(n) = row["pairs_checked"].as_u64() {
+            assert_eq!(n, checks.iter().filter(|c| &c.dataset == ds).count() as u64, "{ds}");
+            let rate = row["check_pass_rate"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&rate), "{ds}: {rate}");
+        }
+    }
+    let html = std::fs::read_to_string(qa.join("report.html")).unwrap();
+    assert!(html.contains(&format!("{checked} pairs checked")));
+    assert!(!html.contains("<script"));
+    for t in [
+        "datasets",
+        "scenes",
+        "skips",
+        "table_overlap_bins",
+        "table_buckets",
+        "plan_buckets",
+        "overlap_bins",
+        "buckets",
+        "flags",
+        "error_hist",
+        "auc",
+        "worst",
+        "checks",
+    ] {
+        assert!(qa.join(format!("{t}.parquet")).exists(), "missing {t}.parquet");
+    }
+    // The report's views per dataset are the stores' views.
+    let dt = geloc_qa::tables::Table::read(&qa.join("datasets.parquet")).unwrap();
+    let Some(geloc_qa::tables::Col::I64(views)) = dt.col("views") else { panic!("views") };
+    let expected: Vec<i64> = datasets
+        .values()
+        .filter(|r| r["status"] == "ok")
+        .map(|r| r["views_ingested"].as_i64().unwrap())
+        .collect();
+    assert_eq!(views, &expected);
+
     run_demo(&b, 3);
     let (da, db) = (train_digests(&a), train_digests(&b));
     assert!(!da.is_empty());
@@ -120,6 +166,17 @@ fn demo_outputs_are_consistent_and_deterministic() {
         std::fs::read(a.join("plan").join("epoch-0.json")).unwrap(),
         std::fs::read(b.join("plan").join("epoch-0.json")).unwrap()
     );
+    // The QA outputs are deterministic too (the HTML has no timestamps).
+    let mut files: Vec<String> = std::fs::read_dir(a.join("qa"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert!(files.contains(&"report.html".to_owned()) && files.contains(&"summary.md".to_owned()));
+    for f in &files {
+        let (x, y) = (std::fs::read(a.join("qa").join(f)), std::fs::read(b.join("qa").join(f)));
+        assert_eq!(x.unwrap(), y.unwrap(), "qa/{f} differs between two runs");
+    }
 }
 
 #[test]

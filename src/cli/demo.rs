@@ -2,7 +2,8 @@
 //! with both a layout writer (geloc-layouts) and an ingest adapter (geloc-ingest): synthesize
 //! it in its native layout, ingest it into a view store, mine its pairs into a pair table;
 //! then plan one epoch of the geloc3r mixture scaled down to the available datasets, build
-//! the training shards of the drawn pairs, and print a summary table (also written as
+//! the training shards of the drawn pairs, check the drawn pairs on the shards and write the
+//! QA report (`DIR/qa/report.html`), and print a summary table (also written as
 //! `DIR/summary.json`). Datasets missing a writer or an adapter are listed as not available.
 //! Progress goes to stderr; the same arguments give the same bytes.
 
@@ -19,6 +20,7 @@ use geloc_pairs::table::{catalog_from_rows, sort_rows, PairRow};
 use geloc_shard::{verify_manifest, ReadOptions, MANIFEST_NAME};
 use serde_json::json;
 
+mod qa;
 mod stages;
 
 use stages::stage_dir;
@@ -32,8 +34,12 @@ Example:
 
 Writes DIR/raw/<dataset>/ (native layouts), DIR/store/<dataset>/ (view stores with
 ingest_log.json), DIR/pairs/<dataset>.parquet (pair tables), DIR/plan/epoch-0.json (the
-epoch's batches), DIR/train/<dataset>/ (training shards, manifest.json) and DIR/summary.json.
+epoch's batches), DIR/train/<dataset>/ (training shards, manifest.json), DIR/qa/ (the
+checker's checks.parquet and summary.md, the QA report report.html and its parquet tables)
+and DIR/summary.json.
 Images must be at least 512 pixels wide for the pairs to serve the 512-wide buckets.
+
+QA findings (flags, exceeded gates) are reported, not fatal: `geloc check` is the gate.
 
 Exit codes: 0 ok, 1 a shard set failed verification, 2 bad usage or bad input.";
 
@@ -71,6 +77,9 @@ pub struct DemoArgs {
     /// Remove the demo's own subdirectories of a non-empty --out first.
     #[arg(long)]
     force: bool,
+    /// Check at most N drawn pairs per dataset (a sample seeded with --seed; default all).
+    #[arg(long)]
+    qa_sample: Option<usize>,
 }
 
 /// One row of the summary.
@@ -83,6 +92,8 @@ struct Row {
     mined: u64,
     drawn: u64,
     records: u64,
+    /// (pairs checked, pairs passing: no flag other than no_depth).
+    check: Option<(u64, u64)>,
 }
 
 const SUBDIRS: [&str; 6] = ["raw", "store", "pairs", "plan", "train", "qa"];
@@ -225,9 +236,41 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             ),
         );
     }
-    progress(t0, "QA check: not wired into the demo yet (run `geloc check` / `geloc report` on DIR/train); stage skipped");
+    // Stage 6: the checker on the built shards, and the QA report.
+    let ingested: Vec<&str> =
+        rows.iter().filter(|(_, r)| r.status == "ok").map(|(ds, _)| *ds).collect();
+    let built: Vec<&str> =
+        rows.iter().filter(|(_, r)| r.status == "ok" && r.records > 0).map(|(ds, _)| *ds).collect();
+    let qa = qa::run_qa(
+        &a.out,
+        &ingested,
+        &built,
+        &tables,
+        &planned.pairs,
+        &plan_path,
+        a.qa_sample,
+        a.seed,
+    )?;
+    for (ds, c) in &qa.per_dataset {
+        if let Some(r) = rows.get_mut(ds.as_str()) {
+            r.check = Some(*c);
+        }
+    }
+    let checked: u64 = qa.per_dataset.values().map(|c| c.0).sum();
+    progress(
+        t0,
+        &format!(
+            "QA: checked {checked} pairs ({}) -> {}",
+            if qa.gates_passed { "all gates pass" } else { "QA GATES EXCEEDED" },
+            qa.report.display()
+        ),
+    );
+    // The demo reports QA findings; gating is `geloc check`'s job (exit 1 there).
+    if !qa.gates_passed {
+        eprintln!("QA gates exceeded: see {}", a.out.join("qa").join("summary.md").display());
+    }
 
-    let summary = summary_json(&a, &rows, planned.hash);
+    let summary = summary_json(&a, &rows, planned.hash, &qa);
     let summary_path = a.out.join("summary.json");
     write_json(&summary_path, &summary)?;
     print_table(&rows);
@@ -238,7 +281,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     }
     println!("summary: {}", summary_path.display());
     println!("plan:    {}", plan_path.display());
-    println!("QA report: not produced (the check stage is not wired into the demo yet)");
+    print!("\n{}", qa.summary);
+    println!("QA report: {}", qa.report.display());
     Ok(if failed { ExitCode::from(super::EXIT_CHECK_FAILED) } else { ExitCode::SUCCESS })
 }
 
@@ -251,14 +295,21 @@ fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
     std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
-fn summary_json(a: &DemoArgs, rows: &BTreeMap<&str, Row>, plan_hash: u64) -> serde_json::Value {
+fn summary_json(
+    a: &DemoArgs,
+    rows: &BTreeMap<&str, Row>,
+    plan_hash: u64,
+    qa: &qa::QaOutcome,
+) -> serde_json::Value {
     let datasets: serde_json::Map<String, serde_json::Value> = rows
         .iter()
         .map(|(ds, r)| {
             let v = json!({
                 "status": r.status, "layout_frames": r.frames, "views_ingested": r.views,
                 "frames_skipped": r.skipped, "pairs_mined": r.mined, "pairs_in_plan": r.drawn,
-                "shard_records": r.records, "check_pass_rate": null,
+                "shard_records": r.records,
+                "pairs_checked": r.check.map(|c| c.0),
+                "check_pass_rate": r.check.filter(|c| c.0 > 0).map(|c| c.1 as f64 / c.0 as f64),
             });
             ((*ds).to_owned(), v)
         })
@@ -268,25 +319,28 @@ fn summary_json(a: &DemoArgs, rows: &BTreeMap<&str, Row>, plan_hash: u64) -> ser
         "args": {"seed": a.seed, "scenes": a.scenes, "frames": a.frames, "width": a.width,
                  "height": a.height, "pairs_per_dataset": a.pairs_per_dataset, "batch": a.batch},
         "plan_hash": format!("{plan_hash:016x}"),
-        "qa": "not available",
+        "qa": {"report": "qa/report.html", "checks": "qa/checks.parquet",
+               "pairs_checked": qa.per_dataset.values().map(|c| c.0).sum::<u64>(),
+               "gates_passed": qa.gates_passed, "qa_sample": a.qa_sample},
         "datasets": datasets,
     })
 }
 
 fn print_table(rows: &BTreeMap<&str, Row>) {
     println!(
-        "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>6}  status",
+        "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>9}  status",
         "dataset", "frames", "views", "skipped", "mined", "in plan", "records", "check"
     );
     for (ds, r) in rows {
         if r.status == "ok" {
+            let check = r.check.map_or("-".to_owned(), |c| format!("{}/{}", c.1, c.0));
             println!(
-                "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>6}  ok",
-                ds, r.frames, r.views, r.skipped, r.mined, r.drawn, r.records, "n/a"
+                "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>9}  ok",
+                ds, r.frames, r.views, r.skipped, r.mined, r.drawn, r.records, check
             );
         } else {
             println!(
-                "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>6}  {}",
+                "{:<15} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>9}  {}",
                 ds, "-", "-", "-", "-", "-", "-", "-", r.status
             );
         }

@@ -70,3 +70,9 @@ fn pair_lists_parse_and_reject_bad_lines() {
     let e = parse_pair_list("a b c\n", "f").unwrap_err();
     assert!(e.to_string().contains("f line 1"), "{e}");
 }
+
+#[test]
+fn the_documented_config_file_is_the_default() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/qa.toml");
+    assert_eq!(QaConfig::from_file(&path).unwrap(), QaConfig::default());
+}
