@@ -137,7 +137,7 @@ fn check_at(
 }
 
 enum Outcome {
-    Checked(PairCheck, Option<Note>),
+    Checked(Box<PairCheck>, Option<Note>),
     Skipped(Note),
 }
 
@@ -158,7 +158,7 @@ fn run_one(
                     reason,
                 }));
             };
-            Ok(Outcome::Checked(check_at(set, (&ia, &ib), short, None, cfg)?, None))
+            Ok(Outcome::Checked(Box::new(check_at(set, (&ia, &ib), short, None, cfg)?), None))
         }
         PairRequest::Table(row) => {
             let ka = row_key(&row.dataset, &row.scene, &row.view_a);
@@ -173,7 +173,7 @@ fn run_one(
                     .collect();
                 let c = PairCheck::unchecked(&row.dataset, &row.scene, &ka, &kb, mismatch);
                 let n = note(format!("not in the shards: {}", missing.join(", ")));
-                return Ok(Outcome::Checked(c, Some(n)));
+                return Ok(Outcome::Checked(Box::new(c), Some(n)));
             };
             let (ia, ib) = (set.info(a)?, set.info(b)?);
             let both = common(&ia, &ib);
@@ -192,7 +192,7 @@ fn run_one(
                 (None, None, None) => {
                     let c = PairCheck::unchecked(&row.dataset, &row.scene, &ka, &kb, mismatch);
                     let n = note("no bucket served by both views".into());
-                    return Ok(Outcome::Checked(c, Some(n)));
+                    return Ok(Outcome::Checked(Box::new(c), Some(n)));
                 }
             };
             let min_cov = cfg.thresholds.min_table_coverage;
@@ -210,7 +210,7 @@ fn run_one(
                     row.overlap_ab, row.overlap_ba, c.corr_overlap_ab, c.corr_overlap_ba
                 )));
             }
-            Ok(Outcome::Checked(c, n))
+            Ok(Outcome::Checked(Box::new(c), n))
         }
     }
 }
@@ -229,7 +229,7 @@ pub fn check_shard_pairs(
     for o in outcomes {
         match o {
             Outcome::Checked(c, note) => {
-                run.checks.push(c);
+                run.checks.push(*c);
                 run.mismatches.extend(note);
             }
             Outcome::Skipped(n) => run.skipped.push(n),
@@ -241,6 +241,9 @@ pub fn check_shard_pairs(
     Ok(run)
 }
 
+/// A delivered view with its RGB (`height x width x 3`).
+pub type ViewWithRgb = (GridView, Vec<u8>);
+
 /// Views `view_a` and `view_b` delivered at bucket `short`, with their RGB (for the report's
 /// gallery); `None` when a view is missing or does not serve the bucket.
 pub fn load_pair(
@@ -248,7 +251,7 @@ pub fn load_pair(
     view_a: &str,
     view_b: &str,
     short: usize,
-) -> Result<Option<[(GridView, Vec<u8>); 2]>, QaError> {
+) -> Result<Option<[ViewWithRgb; 2]>, QaError> {
     let (Some(a), Some(b)) = (set.find(view_a), set.find(view_b)) else { return Ok(None) };
     let (ia, ib) = (set.info(a)?, set.info(b)?);
     if !ia.served.contains(&short) || !ib.served.contains(&short) {
