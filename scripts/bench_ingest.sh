@@ -58,7 +58,7 @@ ingest_time() { # dataset root threads
     rm -rf "$WORK/store"
     local t0 t1
     t0=$(date +%s.%N)
-    run_ingest "$1" "$2" "$WORK/store" "$3" > /dev/null
+    run_ingest "$1" "$2" "$WORK/store" "$3" > /dev/null 2>&1
     t1=$(date +%s.%N)
     awk -v a="$t1" -v b="$t0" 'BEGIN { printf "%.6f\n", a - b }'
   done | median
