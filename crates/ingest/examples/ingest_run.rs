@@ -1,7 +1,8 @@
 //! `geloc synth --layout` and `geloc ingest` without the CLI binary, for
 //! scripts/bench_ingest.sh when the `geloc` binary is not built (`--driver example`): the same
 //! library calls ([`geloc_layouts::Layout::write`], [`geloc_ingest::run::ingest`] with the
-//! CLI's defaults: no manifest, fsync on, no progress bar).
+//! CLI's defaults: no manifest, fsync on, no progress bar). `GELOC_BENCH_NO_FSYNC=1` turns
+//! fsync off, to measure its share of the wall time (never for real stores).
 //!
 //! Usage: `ingest_run synth <dataset> <scenes> <frames> <out>` or
 //! `ingest_run ingest <dataset> <root> <out> <threads>`.
@@ -33,6 +34,8 @@ fn main() {
             let mut opts = IngestOptions::new(root, out);
             opts.threads = threads.parse().unwrap();
             opts.progress = false;
+            // For measuring what fsync costs (never for real stores).
+            opts.fsync = std::env::var_os("GELOC_BENCH_NO_FSYNC").is_none();
             let rep = ingest(adapter, &opts).unwrap();
             println!("{rep:?}");
         }
