@@ -45,8 +45,12 @@ if [ "${1:-}" = "--build" ]; then
 fi
 if [ $# -gt 0 ]; then targets=("$@"); else mapfile -t targets < <(all_targets); fi
 
-(cd fuzz && cargo fuzz build -O)
+# GELOC_FUZZ_NO_BUILD=1 fuzzes the binaries built last (e.g. while the tree is being edited).
+if [ "${GELOC_FUZZ_NO_BUILD:-0}" != 1 ]; then
+  (cd fuzz && cargo fuzz build -O)
+fi
 [ "$build_only" = 1 ] && exit 0
+bindir="$CARGO_TARGET_DIR/$(rustc -vV | sed -n 's/^host: //p')/release"
 
 real=/work/shared/data/real
 fx=crates/ingest/tests/fixtures
@@ -98,11 +102,11 @@ seed_text traj a.traj '1.0 0.1 0.2 0.3 1 2 3\n2.0 0 0 0 4 5 6\n'
 seed_text cam_txt cam.txt 'extrinsic\n1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n\nintrinsic\n500 0 320\n0 500 240\n0 0 1\n\n0.5 0.01 192 2.4\n'
 # PNG16 / EXR / JPEG seeds come from the layout writers: one small synthetic scene each.
 gen="$base-fuzz/seed-layouts"
-if [ ! -d "$gen" ]; then
+if [ ! -d "$gen/habitat" ]; then
   mkdir -p "$gen"
-  bin="$(CARGO_TARGET_DIR="$base" cargo build -q --message-format=json --bin geloc 2>/dev/null \
-    | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1)"
-  if [ -n "$bin" ]; then
+  bin="$base/debug/geloc"
+  [ -x "$bin" ] || (CARGO_TARGET_DIR="$base" cargo build -q --bin geloc) || true
+  if [ -x "$bin" ]; then
     for l in co3d scannetpp habitat; do
       "$bin" synth --layout "$l" --scenes 1 --out "$gen/$l" >/dev/null 2>&1 || true
     done
@@ -126,9 +130,9 @@ for t in "${targets[@]}"; do
   log="artifacts/$t/last-run.log"
   echo "== $t: ${seconds}s" >&2
   rc=0
-  cargo fuzz run -O "$t" "corpus/$t" -- \
-    -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -timeout=10 \
-    -print_final_stats=1 >"$log" 2>&1 || rc=$?
+  # The binary cargo fuzz built (`cargo fuzz run` would rebuild first).
+  "$bindir/$t" -artifact_prefix="artifacts/$t/" -max_total_time="$seconds" -max_len=65536 \
+    -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 "corpus/$t" >"$log" 2>&1 || rc=$?
   execs="$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)"
   rate="$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -n 1)"
   files="$(find "corpus/$t" -type f | wc -l)"

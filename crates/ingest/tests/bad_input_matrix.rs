@@ -641,7 +641,17 @@ fn colmap_reader(text: bool) -> Reader {
             file: "cameras.txt",
             valid,
             read: Box::new(read),
-            generic: [Want::Any, Want::Any, Want::Any, Want::Any, Want::Any, Want::Any, Want::Any],
+            // A cut cameras.txt still parses (text has no count); the images then refer to
+            // a camera that is not defined, which refuses the model.
+            generic: [
+                E("Invalid"),
+                E("Invalid"),
+                E("Invalid"),
+                Want::Ok,
+                E("Line"),
+                Want::Any,
+                Want::Any,
+            ],
             special: vec![
                 ("focal NaN", t.replace("1847.53", "nan").into_bytes(), E("Line")),
                 ("focal inf", t.replace("1847.53", "inf").into_bytes(), E("Line")),
@@ -1072,4 +1082,14 @@ fn adapter_skips_corrupt_scene_and_strict_stops() {
         !d.path().join("strict").join(geloc_shard::MANIFEST_NAME).exists(),
         "nothing committed"
     );
+}
+
+/// Regression (cargo-fuzz `ply` target, timeout): an element without properties declaring
+/// 10^19 records must not loop over them.
+#[test]
+fn ply_element_without_properties_and_huge_count_returns_at_once() {
+    let b = b"ply\nformat ascii 1.0\nelement 1vertex 9999999999999999999\nelement vertex 1\n\
+property float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n";
+    let m = geloc_ingest::formats::ply::parse_ply(b, &limits()).unwrap();
+    assert_eq!(m.vertices.len(), 1);
 }

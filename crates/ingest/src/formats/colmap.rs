@@ -210,6 +210,19 @@ pub fn read_model_as(dir: &Path, enc: Encoding, limits: &Limits) -> Result<Model
             (cameras, images, points)
         }
     };
+    // An emptied or cut cameras file parses (a text file has no count); the images then
+    // refer to cameras that do not exist: refuse the model, naming the cameras file.
+    if let Some(im) = images.values().find(|im| !cameras.contains_key(&im.camera_id)) {
+        let file = if enc == Encoding::Text { "cameras.txt" } else { "cameras.bin" };
+        return Err(FormatError::new(
+            dir.join(file),
+            f,
+            ErrorKind::Invalid(format!(
+                "image {} ({:?}) refers to camera {}, which is not defined",
+                im.id, im.name, im.camera_id
+            )),
+        ));
+    }
     Ok(Model { cameras, images, points3d })
 }
 

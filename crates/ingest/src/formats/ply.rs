@@ -147,6 +147,9 @@ pub fn parse_ply(bytes: &[u8], limits: &Limits) -> Result<PlyMesh, ErrorKind> {
                 })?;
                 read_faces(&mut src, el, nv, limits, &mut mesh)?;
             }
+            // Records without properties occupy no bytes: nothing to skip (looping over a
+            // declared count of 10^19 would hang; found by fuzz/fuzz_targets/ply.rs).
+            _ if el.props.is_empty() => {}
             _ => {
                 for _ in 0..el.count {
                     for p in &el.props {
