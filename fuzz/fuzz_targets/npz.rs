@@ -9,7 +9,8 @@ use libfuzzer_sys::fuzz_target;
 fuzz_target!(|data: &[u8]| {
     let l = common::limits();
     let cur = std::io::Cursor::new(data);
-    if let Ok(mut z) = geloc_ingest::formats::npz::Npz::new(cur, std::path::Path::new("f.npz"), &l) {
+    if let Ok(mut z) = geloc_ingest::formats::npz::Npz::new(cur, std::path::Path::new("f.npz"), &l)
+    {
         for k in z.keys().to_vec() {
             let _ = z.array(&k);
         }

@@ -8,7 +8,8 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let l = common::limits();
-    let r = geloc_ingest::formats::tfrecord::TfRecordReader::new(data, std::path::Path::new("f"), &l);
+    let r =
+        geloc_ingest::formats::tfrecord::TfRecordReader::new(data, std::path::Path::new("f"), &l);
     for rec in r.take(10_000) {
         let _ = rec;
     }
