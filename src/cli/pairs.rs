@@ -174,8 +174,8 @@ fn mine(a: MineArgs) -> anyhow::Result<ExitCode> {
             InMemoryScene { dataset: dataset.clone(), scene: entry.name.clone(), views: mem };
         let (pairs, st) = mine_scene(&scene, &cfg)?;
         eprintln!(
-            "scene {}: {} views, {} candidates, {} scored, {} kept",
-            entry.name, st.views, st.candidates, st.scored, st.kept
+            "scene {}: {} views ({} without depth, not mined), {} candidates, {} scored, {} kept",
+            entry.name, st.views, st.without_depth, st.candidates, st.scored, st.kept
         );
         let split = entry.split.clone().unwrap_or_else(|| "train".to_string());
         rows.extend(rows_from_mined(&scene, &split, &pairs)?);

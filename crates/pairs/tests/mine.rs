@@ -147,7 +147,32 @@ fn parity_rules() {
     assert_eq!(nd.len(), 495);
     assert!(nd.iter().all(|p| p.overlap_ab.is_nan() && p.corr_ab == 0));
     let e = mine_scene(&scene, &MineConfig::default()).unwrap_err().to_string();
-    assert!(e.contains("has no depth"), "{e}");
+    assert!(e.contains("no view has depth"), "{e}");
+}
+
+#[test]
+fn views_without_depth_are_left_out_and_counted() {
+    let mut scene = synth(Rig::Orbit, 24, 32, 24, 7);
+    let cfg = MineConfig { candidates: Candidates::All, ..MineConfig::default() };
+    let (full, st_full) = mine_scene(&scene, &cfg).unwrap();
+    assert_eq!(st_full.without_depth, 0);
+    let dropped = [3usize, 10, 17];
+    for &i in &dropped {
+        scene.views[i].depth = None;
+    }
+    let (part, st) = mine_scene(&scene, &cfg).unwrap();
+    assert_eq!(st.views, 24);
+    assert_eq!(st.without_depth, 3);
+    // Exactly the full result without the pairs that touch a view without depth.
+    let expect: Vec<_> = full
+        .iter()
+        .filter(|p| !dropped.contains(&p.a) && !dropped.contains(&p.b))
+        .map(|p| (p.a, p.b, p.overlap_ab.to_bits(), p.overlap_ba.to_bits()))
+        .collect();
+    let got: Vec<_> =
+        part.iter().map(|p| (p.a, p.b, p.overlap_ab.to_bits(), p.overlap_ba.to_bits())).collect();
+    assert!(!expect.is_empty());
+    assert_eq!(got, expect);
 }
 
 #[test]

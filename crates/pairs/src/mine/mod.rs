@@ -159,6 +159,9 @@ pub struct MineStats {
     pub scored: usize,
     /// Pairs kept.
     pub kept: usize,
+    /// Views left out of covisibility mining because they have no depth (counted, never
+    /// silently dropped; e.g. MegaDepth's mask-only h5 files).
+    pub without_depth: usize,
 }
 
 struct Prep<'a> {
@@ -327,13 +330,24 @@ pub fn mine_scene(
     if let Some(w) = order.windows(2).find(|w| preps[w[0]].meta.id == preps[w[1]].meta.id) {
         return Err(mining_err(scene, format!("duplicate view id {:?}", preps[w[0]].meta.id)));
     }
-    let sorted: Vec<&Prep<'_>> = order.iter().map(|&i| &preps[i]).collect();
     let needs_depth = matches!(cfg.candidates, Candidates::All | Candidates::Pruned { .. });
+    let mut without_depth = 0;
     if needs_depth {
-        if let Some(p) = sorted.iter().find(|p| p.depth.is_none()) {
-            return Err(mining_err(scene, format!("view {} has no depth; covisibility mining needs depth (import pairs or use a parity rule)", p.meta.id)));
+        // Views without depth cannot be scored by covisibility: leave them out and count them.
+        // A scene in which no view has depth is an error (import pairs or use a parity rule).
+        let before = order.len();
+        order.retain(|&i| preps[i].depth.is_some());
+        without_depth = before - order.len();
+        if order.is_empty() && before > 0 {
+            return Err(mining_err(
+                scene,
+                "no view has depth; covisibility mining needs depth (import pairs or use a \
+                 parity rule)"
+                    .to_string(),
+            ));
         }
     }
+    let sorted: Vec<&Prep<'_>> = order.iter().map(|&i| &preps[i]).collect();
     let (lo, hi) = match cfg.keep {
         Keep::Band { lo, hi } => (lo, hi),
         Keep::All => (f64::NEG_INFINITY, f64::INFINITY),
@@ -348,8 +362,13 @@ pub fn mine_scene(
     if let (Candidates::Pruned { k, direction_weight }, true) = (cfg.candidates, lo > 0.0) {
         let run = prune::adaptive(scene, &sorted, &order, cfg, k, direction_weight, lo)?;
         let out: Vec<MinedPair> = run.pairs.into_iter().filter(in_band).collect();
-        let stats =
-            MineStats { views: n, candidates: run.candidates, scored: run.scored, kept: out.len() };
+        let stats = MineStats {
+            views: n,
+            candidates: run.candidates,
+            scored: run.scored,
+            kept: out.len(),
+            without_depth,
+        };
         return Ok((out, stats));
     }
     let cand = candidates(scene, &sorted, cfg)?;
@@ -359,6 +378,12 @@ pub fn mine_scene(
         .collect::<Result<_, _>>()
         .map_err(geo)?;
     let out: Vec<MinedPair> = scored.into_iter().filter(in_band).collect();
-    let stats = MineStats { views: n, candidates: cand.len(), scored: cand.len(), kept: out.len() };
+    let stats = MineStats {
+        views: n,
+        candidates: cand.len(),
+        scored: cand.len(),
+        kept: out.len(),
+        without_depth,
+    };
     Ok((out, stats))
 }
