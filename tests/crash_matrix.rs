@@ -117,7 +117,7 @@ impl Trigger {
 }
 
 /// Start `geloc args`, kill it with SIGKILL when `trigger` is reached; panics if the child
-/// exits first. Returns the names of the files present right after the kill.
+/// exits first, except at a timed point (`AfterMs`), where a completed run is accepted. Returns the names of the files present right after the kill.
 fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> Vec<String> {
     let start = SystemTime::now();
     let mut child =
@@ -139,6 +139,15 @@ fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> Vec<String> {
     let deadline = Instant::now() + Duration::from_secs(600);
     while !trigger.reached(out, &lines, start) {
         if let Some(st) = child.try_wait().unwrap() {
+            if matches!(trigger, Trigger::AfterMs(_)) {
+                // A timed point on a fast machine: the stage completed before the kill. Its
+                // outputs are still checked like any leftovers (they must equal the reference).
+                reader.join().unwrap();
+                println!("geloc {args:?} completed ({st}) before {trigger:?}: not killed");
+                let mut names = tree_names(out);
+                names.sort();
+                return names;
+            }
             panic!("geloc {args:?} finished ({st}) before {trigger:?} was observed");
         }
         assert!(Instant::now() < deadline, "no progress towards {trigger:?}");

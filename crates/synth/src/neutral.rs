@@ -280,8 +280,14 @@ pub fn create_layout(dir: &Path) -> Result<(), SynthError> {
     Ok(())
 }
 
+/// Write through `<path>.tmp` and a rename, so a kill never leaves a partial final file.
 fn write(path: PathBuf, bytes: &[u8]) -> Result<(), SynthError> {
-    fs::write(&path, bytes).map_err(|source| SynthError::Io { path, source })
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    fs::write(&tmp, bytes)
+        .and_then(|()| fs::rename(&tmp, &path))
+        .map_err(|source| SynthError::Io { path, source })
 }
 
 fn json_bytes<T: Serialize>(value: &T) -> Result<Vec<u8>, SynthError> {

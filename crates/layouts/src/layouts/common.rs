@@ -36,12 +36,18 @@ pub fn mkdir(dir: &Path) -> Result<(), LayoutError> {
         .map_err(|source| LayoutError::Io { path: dir.to_path_buf(), source })
 }
 
-/// Writes `bytes` to `path`, creating parent directories.
+/// Writes `bytes` to `path`, creating parent directories. The bytes go to `<path>.tmp` first
+/// and are renamed into place, so a writer killed mid-file never leaves a partial file under
+/// its final name (a rerun rewrites it).
 pub fn write(path: &Path, bytes: &[u8]) -> Result<(), LayoutError> {
     if let Some(p) = path.parent() {
         mkdir(p)?;
     }
-    std::fs::write(path, bytes)
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
         .map_err(|source| LayoutError::Io { path: path.to_path_buf(), source })
 }
 
