@@ -257,8 +257,11 @@ pub fn write_outputs(
             got
         ));
     }
+    // Through a temporary and a rename, like every other output: never a partial summary.
     let path = out.join("summary.md");
-    std::fs::write(&path, &md).with_context(|| format!("writing {}", path.display()))?;
+    let tmp = out.join("summary.md.tmp");
+    std::fs::write(&tmp, &md).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
     Ok((md, fails.is_empty()))
 }
 
