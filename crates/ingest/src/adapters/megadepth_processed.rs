@@ -15,10 +15,8 @@
 
 use std::path::Path;
 
-use super::common::{
-    found_scenes, require_dir, scene_ref, send_frames, stems_with_suffix, subdirs,
-};
-use super::processed::{exr_depth, npz_camera, FrameFiles};
+use super::common::{found_scenes, require_dir, scene_ref, stems_with_suffix, subdirs};
+use super::processed::{read_flat_scene, FlatSuffixes};
 use crate::adapter::{Adapter, AdapterError, SceneRef, Sink};
 use crate::limits::Limits;
 
@@ -75,21 +73,7 @@ impl Adapter for MegaDepthProcessed {
         limits: &Limits,
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
-        let dir = scene.root.join(&scene.name);
-        let frames = stems_with_suffix(&dir, ".jpg.npz")?.into_iter().map(|n| (n, ()));
-        send_frames(&scene.name, frames, sink, |name, ()| {
-            let npz = dir.join(format!("{name}.jpg.npz"));
-            let (k, pose) = npz_camera(&npz, "intrinsics", "cam2world", limits)?;
-            let files = FrameFiles {
-                dataset: NAME,
-                scene,
-                frame_id: name,
-                image: dir.join(format!("{name}.jpg.jpg")),
-                metric: false,
-            };
-            let exr = dir.join(format!("{name}.jpg.exr"));
-            files.view(k, pose, limits, |size| exr_depth(&exr, size, limits))
-        });
-        Ok(())
+        let suffixes = FlatSuffixes { npz: ".jpg.npz", image: ".jpg.jpg", exr: ".jpg.exr" };
+        read_flat_scene(NAME, scene, &suffixes, false, limits, sink)
     }
 }

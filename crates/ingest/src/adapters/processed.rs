@@ -12,7 +12,9 @@ use geloc_core::convert::extrinsics::{world_from_cam_row_major_4x4, PoseDirectio
 use geloc_core::{DepthMap, Intrinsics, WorldFromCam};
 use nalgebra::Matrix3;
 
-use super::common::{depth_f32, load_rgb_complete, npz_f64s, open_npz, Fault};
+use super::common::{
+    depth_f32, load_rgb_complete, npz_f64s, open_npz, send_frames, stems_with_suffix, Fault,
+};
 use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::formats::exr::read_exr_depth;
 use crate::limits::Limits;
@@ -123,6 +125,45 @@ pub(crate) fn exr_depth(path: &Path, size: (u32, u32), limits: &Limits) -> Resul
     }
     let exr = read_exr_depth(path, limits).map_err(|e| Fault::new(path, "bad_depth", e))?;
     depth_f32(path, (exr.width, exr.height), size, exr.data).map(|(d, _)| d)
+}
+
+/// File names of one frame of a "flat" processed scene: `<id><npz>` (3x3 `intrinsics`, 4x4
+/// `cam2world`), `<id><image>` and `<id><exr>` side by side in the scene folder (DUSt3R's
+/// MegaDepth and Waymo outputs).
+pub(crate) struct FlatSuffixes {
+    /// Suffix of the camera npz, which also names the frames (e.g. `.jpg.npz`).
+    pub npz: &'static str,
+    /// Suffix of the colour image.
+    pub image: &'static str,
+    /// Suffix of the f32 depth EXR.
+    pub exr: &'static str,
+}
+
+/// Reads every frame of a flat processed scene (see [`FlatSuffixes`]) into `sink`.
+pub(crate) fn read_flat_scene(
+    dataset: &'static str,
+    scene: &SceneRef,
+    suffixes: &FlatSuffixes,
+    metric: bool,
+    limits: &Limits,
+    sink: &mut Sink<'_>,
+) -> Result<(), AdapterError> {
+    let dir = scene.root.join(&scene.name);
+    let frames = stems_with_suffix(&dir, suffixes.npz)?.into_iter().map(|n| (n, ()));
+    send_frames(&scene.name, frames, sink, |id, ()| {
+        let npz = dir.join(format!("{id}{}", suffixes.npz));
+        let (k, pose) = npz_camera(&npz, "intrinsics", "cam2world", limits)?;
+        let files = FrameFiles {
+            dataset,
+            scene,
+            frame_id: id,
+            image: dir.join(format!("{id}{}", suffixes.image)),
+            metric,
+        };
+        let exr = dir.join(format!("{id}{}", suffixes.exr));
+        files.view(k, pose, limits, |size| exr_depth(&exr, size, limits))
+    });
+    Ok(())
 }
 
 /// What a processed frame is made of.

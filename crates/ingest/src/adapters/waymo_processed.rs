@@ -16,10 +16,8 @@
 
 use std::path::Path;
 
-use super::common::{
-    found_scenes, require_dir, scene_ref, send_frames, stems_with_suffix, subdirs,
-};
-use super::processed::{exr_depth, npz_camera, FrameFiles};
+use super::common::{found_scenes, require_dir, scene_ref, stems_with_suffix, subdirs};
+use super::processed::{read_flat_scene, FlatSuffixes};
 use crate::adapter::{Adapter, AdapterError, SceneRef, Sink};
 use crate::limits::Limits;
 
@@ -71,21 +69,7 @@ impl Adapter for WaymoProcessed {
         limits: &Limits,
         sink: &mut Sink<'_>,
     ) -> Result<(), AdapterError> {
-        let dir = scene.root.join(&scene.name);
-        let frames = stems_with_suffix(&dir, ".npz")?.into_iter().map(|n| (n, ()));
-        send_frames(&scene.name, frames, sink, |id, ()| {
-            let npz = dir.join(format!("{id}.npz"));
-            let (k, pose) = npz_camera(&npz, "intrinsics", "cam2world", limits)?;
-            let files = FrameFiles {
-                dataset: NAME,
-                scene,
-                frame_id: id,
-                image: dir.join(format!("{id}.jpg")),
-                metric: true,
-            };
-            let exr = dir.join(format!("{id}.exr"));
-            files.view(k, pose, limits, |size| exr_depth(&exr, size, limits))
-        });
-        Ok(())
+        let suffixes = FlatSuffixes { npz: ".npz", image: ".jpg", exr: ".exr" };
+        read_flat_scene(NAME, scene, &suffixes, true, limits, sink)
     }
 }
