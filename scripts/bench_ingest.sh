@@ -1,50 +1,85 @@
 #!/usr/bin/env bash
 # Benchmark `geloc ingest` per adapter (issues 5 and 6, "Performance"): for each of the ten
 # datasets, synthesise a fixed layout (`geloc synth --layout <name> --scenes S --frames F`),
-# ingest it with 1 thread and with every core (--threads 0), and run the codec-only bound
+# ingest it on one core and on every core, and run the codec-only bound
 # (crates/ingest/examples/codec_bound.rs: decode the same inputs, encode the same outputs with
-# the same codecs, nothing else) with the same thread counts. Prints a markdown table of
-# medians over R runs: views/s of ingest and of the bound, their ratio (target <= 1.3x) and the
-# core-scaling ratio (views/s on all cores / on 1 core).
+# the same codecs, nothing else) the same two ways. Prints a markdown table of medians over R
+# runs.
 #
-# Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--driver bin|example]
-#                                    [DATASET ...]
-#        (defaults: 4 scenes x 8 frames at each layout's default size, 3 runs, all datasets;
-#        --driver example runs the same library calls through crates/ingest/examples/ingest_run.rs
-#        instead of the `geloc` binary, which needs fewer crates built)
+# "1 core" runs are pinned to CPU 0 (`taskset -c 0`, `--threads 1`) and measured in process
+# CPU time (user + sys: ingest by /usr/bin/time over the whole process, the bound by its own
+# per-thread counters over its timed part), which other load on the machine barely changes;
+# ingest/bound there is the CPU-time ratio (target <= 1.3x). "N cores" runs use every core
+# (`--threads 0` / `--threads N`) and are wall time, as is the scaling (wall 1 core / wall N
+# cores): those need an idle machine, so the load average is printed before and after.
+#
+# Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--size SIZE]
+#                                    [--driver bin|example] [DATASET ...]
+#        (defaults: 4 scenes x 8 frames, 3 runs, all datasets; SIZE = `default` (each layout
+#        writer's small default), `real` (each dataset's typical release size, see REAL_SIZE
+#        below) or WxH for every dataset; --driver example runs the same library calls
+#        through crates/ingest/examples/ingest_run.rs instead of the `geloc` binary, which
+#        needs fewer crates built)
 # Env:   CARGO_TARGET_DIR (default ~/.cache/geloc/target), GELOC_BENCH_PROFILE (default
-#        release), BENCH_DIR (default a temporary directory, removed at the end).
+#        release), BENCH_DIR (default a temporary directory, removed at the end),
+#        GELOC_BENCH_NO_FSYNC=1 (example driver only: ingest without fsync, to measure its share).
 set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 PROFILE="${GELOC_BENCH_PROFILE:-release}"
-SCENES=4 FRAMES=8 RUNS=3 DRIVER=bin
+SCENES=4 FRAMES=8 RUNS=3 DRIVER=bin SIZE=default
 DATASETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenes) SCENES="$2"; shift 2 ;;
     --frames) FRAMES="$2"; shift 2 ;;
     --runs) RUNS="$2"; shift 2 ;;
+    --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
 [ ${#DATASETS[@]} -gt 0 ] || DATASETS=(arkitscenes blendedmvs co3d habitat megadepth \
   realestate10k scannetpp staticthings3d waymo wildrgbd)
 
+# Typical image size of each release (datasets.md): ARKitScenes lowres_wide 256x192,
+# BlendedMVS low-res 768x576, Habitat renders 512x512, RealEstate10K frames 640x360,
+# StaticThings3D 960x540, Waymo front camera 1920x1280; CO3D (portrait), MegaDepth, ScanNet++
+# and WildRGB-D vary per sequence and get a VGA-class size.
+real_size() {
+  case "$1" in
+    arkitscenes) echo 256x192 ;; blendedmvs) echo 768x576 ;; co3d) echo 480x640 ;;
+    habitat) echo 512x512 ;; megadepth) echo 1024x768 ;; realestate10k) echo 640x360 ;;
+    scannetpp) echo 640x480 ;; staticthings3d) echo 960x540 ;; waymo) echo 1920x1280 ;;
+    wildrgbd) echo 640x480 ;; *) echo "" ;;
+  esac
+}
+size_of() { # dataset -> "" (layout default) or WxH
+  case "$SIZE" in
+    default) echo "" ;;
+    real) real_size "$1" ;;
+    *) echo "$SIZE" ;;
+  esac
+}
+
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
 BOUND="$CARGO_TARGET_DIR/$dir/examples/codec_bound"
 if [ "$DRIVER" = bin ]; then
   (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" --bin geloc)
   GELOC="$CARGO_TARGET_DIR/$dir/geloc"
-  synth() { "$GELOC" synth --layout "$1" --scenes "$SCENES" --frames "$FRAMES" --seed 1 --out "$2"; }
-  run_ingest() { "$GELOC" ingest --dataset "$1" --root "$2" --out "$3" --threads "$4" --quiet; }
+  synth() { # dataset out [WxH]
+    local sz=()
+    [ -z "${3:-}" ] || sz=(--width "${3%x*}" --height "${3#*x}")
+    "$GELOC" synth --layout "$1" --scenes "$SCENES" --frames "$FRAMES" --seed 1 "${sz[@]}" \
+      --out "$2"
+  }
+  ingest_argv() { ARGV=("$GELOC" ingest --dataset "$1" --root "$2" --out "$3" --threads "$4" --quiet); }
 else
   (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example ingest_run)
   RUN="$CARGO_TARGET_DIR/$dir/examples/ingest_run"
-  synth() { "$RUN" synth "$1" "$SCENES" "$FRAMES" "$2"; }
-  run_ingest() { "$RUN" ingest "$1" "$2" "$3" "$4"; }
+  synth() { "$RUN" synth "$1" "$SCENES" "$FRAMES" "$2" ${3:+"$3"}; }
+  ingest_argv() { ARGV=("$RUN" ingest "$1" "$2" "$3" "$4"); }
 fi
 (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example codec_bound)
 WORK="${BENCH_DIR:-$(mktemp -d)}"
@@ -52,50 +87,77 @@ WORK="${BENCH_DIR:-$(mktemp -d)}"
 mkdir -p "$WORK"
 
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
-# Median wall time (s) of `geloc ingest` over RUNS fresh stores.
-ingest_time() { # dataset root threads
+CORES=$(nproc)
+PIN=(taskset -c 0)
+# Ingest RUNS times into fresh stores; prints "median_wall median_cpu" (s).
+ingest_time() { # dataset root threads pinned(0/1)
+  local pin=()
+  [ "$4" = 1 ] && pin=("${PIN[@]}")
   for _ in $(seq "$RUNS"); do
     rm -rf "$WORK/store"
-    local t0 t1
-    t0=$(date +%s.%N)
-    run_ingest "$1" "$2" "$WORK/store" "$3" > /dev/null 2>&1
-    t1=$(date +%s.%N)
-    awk -v a="$t1" -v b="$t0" 'BEGIN { printf "%.6f\n", a - b }'
-  done | median
+    ingest_argv "$1" "$2" "$WORK/store" "$3"
+    "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
+    awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
+  done > "$WORK/ingest_times"
+  echo "$(cut -d' ' -f1 "$WORK/ingest_times" | median) $(cut -d' ' -f2 "$WORK/ingest_times" | median)"
 }
-bound_time() { # root store threads
-  "$BOUND" --root "$1" --store "$2" --threads "$3" --runs "$RUNS" \
-    | sed -n 's/.*median_s=\([0-9.]*\).*/\1/p'
+# The files one (untimed) ingest run opens, for the bound's --inputs (strace; without it the
+# bound decodes every depth-like file of the layout, also those ingest never reads).
+INPUTS=()
+trace_inputs() { # dataset root
+  INPUTS=()
+  command -v strace > /dev/null || return 0
+  rm -rf "$WORK/store_trace"
+  ingest_argv "$1" "$2" "$WORK/store_trace" 1
+  strace -f -qq -e trace=open,openat -o "$WORK/strace" "${ARGV[@]}" > /dev/null 2>&1 || return 0
+  sed -n 's/.*open[a-z]*([^"]*"\([^"]*\)".*= [0-9][0-9]*.*/\1/p' "$WORK/strace" \
+    | sort -u > "$WORK/inputs"
+  rm -rf "$WORK/store_trace" "$WORK/strace"
+  INPUTS=(--inputs "$WORK/inputs")
+}
+# The bound RUNS times in one process; prints "median_wall median_cpu" (s).
+bound_time() { # root store threads pinned(0/1)
+  local pin=()
+  [ "$4" = 1 ] && pin=("${PIN[@]}")
+  "${pin[@]}" "$BOUND" --root "$1" --store "$2" --threads "$3" --runs "$RUNS" "${INPUTS[@]}" \
+    | sed -n 's/.*median_s=\([0-9.]*\) cpu_s=\([0-9.]*\).*/\1 \2/p'
 }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 
-CORES=$(nproc)
 echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs);" \
-  "load: $(cut -d' ' -f1-3 /proc/loadavg); $SCENES scenes x $FRAMES frames; medians of $RUNS runs"
+  "uptime at start: $(uptime); $SCENES scenes x $FRAMES frames; size: $SIZE;" \
+  "medians of $RUNS runs; driver: $DRIVER"
 echo
-echo "| dataset | views | ingest 1 thr (views/s) | bound 1 thr (views/s) | ingest/bound 1 thr |" \
-  "ingest $CORES thr (views/s) | bound $CORES thr (views/s) | ingest/bound $CORES thr |" \
-  "scaling ingest ($CORES/1) | scaling bound ($CORES/1) |"
-echo "|---|---|---|---|---|---|---|---|---|---|"
+echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
+  "ingest/bound 1 core (CPU) | ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
+  "bound $CORES cores (views/s) | ingest/bound $CORES cores (wall) |" \
+  "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
   raw="$WORK/$ds"
   rm -rf "$raw"
-  if ! synth "$ds" "$raw" > /dev/null 2>&1; then
-    echo "| $ds | (skipped: \`geloc synth --layout $ds\` is not registered) | | | | | | | | |"
+  sz=$(size_of "$ds")
+  if ! synth "$ds" "$raw" "$sz" > /dev/null 2>&1; then
+    echo "| $ds | ${sz:-default} | (skipped: \`geloc synth --layout $ds\` failed) |||||||||||"
     continue
   fi
-  t_i1=$(ingest_time "$ds" "$raw" 1)
-  t_in=$(ingest_time "$ds" "$raw" 0)
+  trace_inputs "$ds" "$raw"
+  read -r w_i1 c_i1 <<< "$(ingest_time "$ds" "$raw" 1 1)"
+  read -r w_in c_in <<< "$(ingest_time "$ds" "$raw" 0 0)"
   views=$("$BOUND" --root "$raw" --store "$WORK/store" --threads 1 --runs 1 \
     | sed -n 's/views=\([0-9]*\).*/\1/p')
-  t_b1=$(bound_time "$raw" "$WORK/store" 1)
-  t_bn=$(bound_time "$raw" "$WORK/store" "$CORES")
-  echo "| $ds | $views | $(rate "$views" "$t_i1") | $(rate "$views" "$t_b1") |" \
-    "$(ratio "$t_i1" "$t_b1")x | $(rate "$views" "$t_in") | $(rate "$views" "$t_bn") |" \
-    "$(ratio "$t_in" "$t_bn")x | $(ratio "$t_i1" "$t_in") | $(ratio "$t_b1" "$t_bn") |"
+  read -r w_b1 c_b1 <<< "$(bound_time "$raw" "$WORK/store" 1 1)"
+  read -r w_bn c_bn <<< "$(bound_time "$raw" "$WORK/store" "$CORES" 0)"
+  echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
+    "$(ratio "$c_i1" "$c_b1")x | $(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
+    "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
+    "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") |"
   rm -rf "$raw" "$WORK/store"
 done
 echo
-echo "driver: $DRIVER. ingest time is the wall time of the whole ingest process (start-up, listing,"
-echo "journal, shard files, fsync, manifest); the bound times only its codec work."
+echo "uptime at end: $(uptime)"
+echo "ingest times are the whole ingest process (start-up, listing, journal, shard files, fsync,"
+echo "manifest); the bound times only its codec work, on the files ingest opened (strace: $(command -v strace > /dev/null && echo yes || echo "not installed, every depth-like file"))."
+echo "'ingest CPU $CORES/1' is the CPU time of the"
+echo "$CORES-core run over the 1-core run (parallel overhead; 1.00 = none)."

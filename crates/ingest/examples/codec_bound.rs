@@ -3,26 +3,38 @@
 //! Given the dataset root and the view store `geloc ingest` wrote from it, this does only the
 //! codec work that ingest cannot avoid, with the same codecs, and reports views per second:
 //!
-//! * inputs: every depth-like file under the root is read and decoded (16-bit and 8-bit grey
-//!   PNG: depth and masks; EXR; MegaDepth HDF5; PFM; `.float3`; `.npy`); colour images are
-//!   read (their bytes are stored untouched) and decoded only when the stored image differs
-//!   from the source bytes (a rotated image); TFRecord segments are read and the images in
-//!   them (undistorted at ingest) decoded and encoded again at their stored size;
-//! * outputs: the stored depth of every view is zstd-compressed at the store's level, and the
-//!   re-encoded images are encoded again in the stored encoding (PNG, or JPEG at quality 95).
+//! * inputs: every depth-like file under the root is read and decoded with ingest's own
+//!   decoders (16-bit grey PNG: depth; 8-bit grey PNG: masks; EXR; MegaDepth HDF5; PFM;
+//!   `.float3`; `.npy`; ScanNet++ `depth.bin` and mesh PLY; CO3D `.jgz` gunzipped); Waymo
+//!   TFRecord segments are read frame by frame (protobuf) and their first-return range images
+//!   and range-image poses inflated; colour images are read (their bytes are stored
+//!   untouched) and decoded only when the stored image differs from the source bytes (a
+//!   rotated or undistorted image), then encoded again in the stored encoding (PNG, or JPEG
+//!   at quality 95) at the stored size;
+//! * outputs: the stored depth of every view is zstd-compressed at the store's level.
 //!
-//! Camera parsing, convention arithmetic, checksums, shard writing and fsyncs are left out:
-//! they are what ingest adds on top. The work list is built before the clock starts; the
-//! timed part reads the files from disk (as ingest does) in a rayon pool of `--threads`.
+//! With `--inputs FILE` (one absolute path per line: the files an ingest run opened, as
+//! scripts/bench_ingest.sh collects them with strace) only those files count as inputs, so
+//! files of the layout that ingest never reads (e.g. CO3D's foreground masks) are not
+//! decoded; without it every depth-like file under the root is.
 //!
-//! Usage: `codec_bound --root DIR --store DIR [--threads N] [--runs R]`; prints one line
-//! `views=<n> median_s=<t> views_per_s=<v>` (median over R runs, default 3).
+//! Camera parsing, convention arithmetic, lidar projection, undistortion, mesh rasterising,
+//! checksums, shard writing and fsyncs are left out: they are what ingest adds on top. The
+//! work list is built before the clock starts; the timed part reads the files from disk (as
+//! ingest does) in a rayon pool of `--threads`.
+//!
+//! Usage: `codec_bound --root DIR --store DIR [--threads N] [--runs R] [--inputs FILE]`;
+//! prints one line `views=<n> median_s=<t> cpu_s=<c> views_per_s=<v>`: medians over R runs
+//! (default 3) of the wall time and of the process CPU time (user + system of every thread,
+//! from `/proc/self/task/*/schedstat`; robust to other load on the machine) of the timed part.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use geloc_ingest::formats::{exr, float3, hdf5, npy, pfm, png16};
+use geloc_ingest::formats::{depth_bin, exr, float3, hdf5, npy, pfm, ply, png16, waymo_proto};
 use geloc_ingest::store::rgb::{decode_rgb8, encode_jpeg, encode_png};
 use geloc_ingest::store::{RgbEncoding, ViewStoreReader, DEPTH_ZSTD_LEVEL};
 use geloc_ingest::Limits;
@@ -35,11 +47,14 @@ enum Work {
     Reencode(PathBuf, RgbEncoding),
     /// A source image stored untouched: read only.
     Read(PathBuf),
-    /// An image inside a container (Waymo's TFRecord JPEGs, undistorted at ingest): decode
-    /// an image of that size (the stored one) and encode it again.
+    /// An image inside a container that ingest re-encoded (Waymo's distorted TFRecord JPEGs,
+    /// undistorted at ingest): decode an image of that size (the stored one) and encode it
+    /// again.
     ReencodeBytes(Vec<u8>, RgbEncoding),
     /// A stored depth map (f32 little-endian bytes) to compress.
     Depth(Vec<u8>),
+    /// A ScanNet++ `depth.bin` and its frames to decode (every frame of the file).
+    DepthBin(PathBuf, Vec<usize>),
 }
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -61,6 +76,43 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 fn is_grey_png(bytes: &[u8]) -> bool {
     // IHDR colour type byte: 0 = greyscale.
     bytes.len() > 25 && bytes.starts_with(b"\x89PNG") && bytes[25] == 0
+}
+
+/// Waymo: every frame's protobuf, and the first-return range images (and their per-pixel
+/// poses) that ingest inflates.
+fn tfrecord_work(p: &Path, limits: &Limits) -> usize {
+    let frames = waymo_proto::read_frames(p, limits).unwrap();
+    let mut n = 0;
+    for f in &frames {
+        for ri in f.lasers.iter().filter_map(|l| l.ri_return1.as_ref()) {
+            let compressed = [&ri.range_image_compressed, &ri.range_image_pose_compressed];
+            for b in compressed.into_iter().flatten().filter(|b| !b.is_empty()) {
+                n += waymo_proto::decompress_matrix_float(b, limits).unwrap().1.len();
+            }
+        }
+    }
+    n.max(frames.len())
+}
+
+/// A container file's bytes and the offsets of its first two bytes' pairs that can start an
+/// image (JPEG `ff d8`).
+struct Container {
+    bytes: Vec<u8>,
+    starts: Vec<usize>,
+}
+
+impl Container {
+    fn read(p: &Path) -> Self {
+        let bytes = std::fs::read(p).unwrap();
+        let starts = bytes.windows(2).enumerate().filter(|(_, w)| w == b"\xff\xd8").map(|x| x.0);
+        let starts = starts.collect();
+        Container { bytes, starts }
+    }
+
+    /// Whether `needle` (an encoded image) occurs in the file.
+    fn contains(&self, needle: &[u8]) -> bool {
+        self.starts.iter().any(|&i| self.bytes.get(i..i + needle.len()) == Some(needle))
+    }
 }
 
 fn do_work(w: &Work, limits: &Limits) -> usize {
@@ -87,6 +139,14 @@ fn do_work(w: &Work, limits: &Limits) -> usize {
                 "pfm" => pfm::read_pfm(p, limits).map(|d| d.data.len()).unwrap_or(0),
                 "float3" => float3::read_float3(p, limits).map(|d| d.data.len()).unwrap_or(0),
                 "npy" => npy::read_npy(p, limits).map(|d| d.len()).unwrap_or(0),
+                "ply" => ply::read_ply(p, limits).map(|m| m.vertices.len()).unwrap_or(0),
+                "jgz" => {
+                    let b = std::fs::read(p).unwrap();
+                    let mut json = Vec::new();
+                    flate2::read::MultiGzDecoder::new(b.as_slice()).read_to_end(&mut json).unwrap();
+                    json.len()
+                }
+                "tfrecord" => tfrecord_work(p, limits),
                 _ => std::fs::read(p).map(|b| b.len()).unwrap_or(0),
             }
         }
@@ -108,12 +168,28 @@ fn do_work(w: &Work, limits: &Limits) -> usize {
             }
         }
         Work::Depth(raw) => zstd::bulk::compress(raw, DEPTH_ZSTD_LEVEL).unwrap().len(),
+        Work::DepthBin(p, frames) => {
+            depth_bin::read_depth_bin(p, frames, limits).unwrap().frames.len()
+        }
     }
+}
+
+/// CPU time (s) consumed so far by every live thread of this process (Linux
+/// `/proc/self/task/<tid>/schedstat`, first field in ns); 0 where it is unavailable.
+fn process_cpu_s() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return 0.0 };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        let stat = std::fs::read_to_string(t.path().join("schedstat")).unwrap_or_default();
+        ns += stat.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+    }
+    ns as f64 * 1e-9
 }
 
 fn main() {
     let mut args = std::env::args().skip(1);
     let (mut root, mut store, mut threads, mut runs) = (None, None, 0usize, 3usize);
+    let mut inputs: Option<BTreeSet<PathBuf>> = None;
     while let Some(a) = args.next() {
         let v = args.next().expect("option value");
         match a.as_str() {
@@ -121,6 +197,10 @@ fn main() {
             "--store" => store = Some(PathBuf::from(v)),
             "--threads" => threads = v.parse().expect("--threads N"),
             "--runs" => runs = v.parse().expect("--runs R"),
+            "--inputs" => {
+                let text = std::fs::read_to_string(&v).expect("--inputs FILE");
+                inputs = Some(text.lines().filter(|l| !l.is_empty()).map(PathBuf::from).collect());
+            }
             _ => panic!("unknown option {a}"),
         }
     }
@@ -128,7 +208,8 @@ fn main() {
     let limits = Limits::default();
     let reader = ViewStoreReader::open(&store).unwrap();
     let mut work = Vec::new();
-    let mut sources = std::collections::BTreeSet::new();
+    let mut sources = BTreeSet::new();
+    let mut containers: BTreeMap<PathBuf, Container> = BTreeMap::new();
     let mut views = 0usize;
     for v in reader.iter() {
         let v = v.unwrap();
@@ -146,7 +227,12 @@ fn main() {
                 work.push(Work::Reencode(src, v.rgb_encoding));
             }
         } else {
-            work.push(Work::ReencodeBytes(v.rgb.clone(), v.rgb_encoding));
+            // An image inside a container file (read and decoded as an input below): only
+            // images that ingest re-encoded cost codec work of their own.
+            let c = containers.entry(src.clone()).or_insert_with(|| Container::read(&src));
+            if !c.contains(&v.rgb) {
+                work.push(Work::ReencodeBytes(v.rgb.clone(), v.rgb_encoding));
+            }
         }
         if let Some(d) = &v.depth {
             work.push(Work::Depth(d.data().iter().flat_map(|x| x.to_le_bytes()).collect()));
@@ -159,10 +245,20 @@ fn main() {
         if sources.contains(&f) && !container {
             continue;
         }
+        if inputs.as_ref().is_some_and(|i| !i.contains(&f)) {
+            continue;
+        }
         let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         let input = match ext.as_str() {
-            "exr" | "h5" | "pfm" | "float3" | "npy" | "tfrecord" => true,
+            "exr" | "h5" | "pfm" | "float3" | "npy" | "tfrecord" | "ply" | "jgz" => true,
             "png" => std::fs::read(&f).is_ok_and(|b| is_grey_png(&b)),
+            "bin" => {
+                let b = std::fs::read(&f).unwrap();
+                if let Ok(d) = depth_bin::parse_depth_bin(&b, &[], &limits) {
+                    work.push(Work::DepthBin(f.clone(), (0..d.frame_count).collect()));
+                }
+                false
+            }
             _ => false,
         };
         if input {
@@ -170,14 +266,21 @@ fn main() {
         }
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    let mut times = Vec::new();
+    // Start the pool's threads before the first measurement.
+    pool.install(|| (0..64).into_par_iter().for_each(|_| {}));
+    let (mut times, mut cpus) = (Vec::new(), Vec::new());
     for _ in 0..runs.max(1) {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), process_cpu_s());
         let n: usize = pool.install(|| work.par_iter().map(|w| do_work(w, &limits)).sum());
         times.push(t.elapsed().as_secs_f64());
+        cpus.push(process_cpu_s() - c);
         assert!(n > 0 || views == 0);
     }
     times.sort_by(f64::total_cmp);
-    let med = times[times.len() / 2];
-    println!("views={views} median_s={med:.6} views_per_s={:.1}", views as f64 / med);
+    cpus.sort_by(f64::total_cmp);
+    let (med, cpu) = (times[times.len() / 2], cpus[cpus.len() / 2]);
+    println!(
+        "views={views} median_s={med:.6} cpu_s={cpu:.6} views_per_s={:.1}",
+        views as f64 / med
+    );
 }

@@ -4,7 +4,7 @@
 //! CLI's defaults: no manifest, fsync on, no progress bar). `GELOC_BENCH_NO_FSYNC=1` turns
 //! fsync off, to measure its share of the wall time (never for real stores).
 //!
-//! Usage: `ingest_run synth <dataset> <scenes> <frames> <out>` or
+//! Usage: `ingest_run synth <dataset> <scenes> <frames> <out> [<W>x<H>]` or
 //! `ingest_run ingest <dataset> <root> <out> <threads>`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -15,7 +15,14 @@ use geloc_layouts::LayoutSpec;
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     match a.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-        ["synth", ds, scenes, frames, out] => {
+        ["synth", ds, scenes, frames, out, ref size @ ..] if size.len() <= 1 => {
+            let (width, height) = match size.first() {
+                Some(s) => {
+                    let (w, h) = s.split_once('x').expect("size WxH");
+                    (Some(w.parse().expect("width")), Some(h.parse().expect("height")))
+                }
+                None => (None, None),
+            };
             let layout = geloc_layouts::get(ds).unwrap_or_else(|| {
                 eprintln!("no layout {ds}");
                 std::process::exit(2)
@@ -23,8 +30,8 @@ fn main() {
             let spec = LayoutSpec {
                 scenes: scenes.parse().unwrap(),
                 frames: frames.parse().unwrap(),
-                width: None,
-                height: None,
+                width,
+                height,
                 seed: 1,
             };
             layout.write(&spec, std::path::Path::new(out)).unwrap();
@@ -39,6 +46,8 @@ fn main() {
             let rep = ingest(adapter, &opts).unwrap();
             println!("{rep:?}");
         }
-        _ => panic!("usage: ingest_run synth DS SCENES FRAMES OUT | ingest DS ROOT OUT THREADS"),
+        _ => panic!(
+            "usage: ingest_run synth DS SCENES FRAMES OUT [WxH] | ingest DS ROOT OUT THREADS"
+        ),
     }
 }
