@@ -1,15 +1,16 @@
-//! Undistortion of OpenCV-fisheye (COLMAP `OPENCV_FISHEYE`) images to a pinhole camera, as
-//! the ScanNet++ toolkit (`dslr/undistort.py`) and DUSt3R (`preprocess_scannetpp.py`) do it,
-//! with the half-pixel slips of the latter fixed.
+//! Undistortion of OpenCV-model images to a pinhole camera, as the ScanNet++ toolkit
+//! (`dslr/undistort.py`) and DUSt3R (`preprocess_scannetpp.py`) do it, with the half-pixel
+//! slips of the latter fixed. Two lens models ([`Lens`]), one resampling map
+//! ([`UndistortMap`]); geometry in f64.
 //!
-//! **Camera model** (OpenCV `cv::fisheye`, equidistant with a polynomial): a camera-frame
-//! point `(x, y, z)` has `a = x / z`, `b = y / z`, `r = sqrt(a^2 + b^2)`, `theta = atan(r)`,
+//! **Fisheye** ([`Fisheye`], COLMAP `OPENCV_FISHEYE`, the ScanNet++ DSLR; OpenCV
+//! `cv::fisheye`, equidistant with a polynomial): a camera-frame point `(x, y, z)` has
+//! `a = x / z`, `b = y / z`, `r = sqrt(a^2 + b^2)`, `theta = atan(r)`,
 //! `theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)` and pixel
 //! `u = fx (theta_d / r) a + cx`, `v = fy (theta_d / r) b + cy` (pixel-centre convention:
 //! the adapter converts COLMAP's pixel-edge `cx, cy` by -0.5 first, as DUSt3R's
 //! `colmap_to_opencv_intrinsics` does). The inverse solves `theta` by Newton's method.
-//!
-//! **Target pinhole K** ([`pinhole_for_fisheye`]): the focal length of OpenCV's
+//! Target pinhole K ([`pinhole_for_fisheye`]): the focal length of OpenCV's
 //! `fisheye::estimateNewCameraMatrixForUndistortRectify(K, D, (W, H), I, balance = 0)`
 //! (the edge midpoints `(W/2, 0), (W, H/2), (W/2, H), (0, H/2)` (integer halves, as OpenCV)
 //! are undistorted, and the largest of the four focal lengths that map them to the image
@@ -18,150 +19,110 @@
 //! pixel-centre convention, `((W - 1) / 2, (H - 1) / 2)`. DUSt3R and the official toolkit
 //! force `(W / 2, H / 2)` instead (scannetpp issue #51), half a pixel off the centre in this
 //! convention; any principal point is geometrically correct as long as the image is resampled
-//! with the K that is delivered, which is what happens here. The output has the input's size.
+//! with the K that is delivered, which is what happens here.
+//!
+//! **Radial-tangential** ([`RadTan`], COLMAP `OPENCV`, the ScanNet++ iPhone): undistorted
+//! normalised `(x, y)`, `r2 = x^2 + y^2`, go to
+//! `xd = x (1 + k1 r2 + k2 r2^2) + 2 p1 x y + p2 (r2 + 2 x^2)`,
+//! `yd = y (1 + k1 r2 + k2 r2^2) + p1 (r2 + 2 y^2) + 2 p2 x y`, pixel `fx xd + cx`. Target
+//! pinhole K ([`pinhole_for_radtan`]) as DUSt3R's
+//! `cv2.getOptimalNewCameraMatrix(K, D, (W, H), alpha = 1, (W, H), centerPrincipalPoint =
+//! True)` (OpenCV 4.x `calibration_base.cpp`): the 28 border points of a 9 x 9 grid over
+//! `[0, W-1] x [0, H-1]` (corners skipped) are undistorted with `undistortPoints(P = K)`,
+//! i.e. five fixed-point iterations `x <- (x0 - delta(x)) / radial(x)` (OpenCV's default
+//! criteria, not iterated to convergence, reproduced as is); with their bounding box
+//! `[ox0, ox1] x [oy0, oy1]`, `c' = ((W-1)/2, (H-1)/2)` and
+//! `s = min(c'x / (cx - ox0), c'y / (cy - oy0), c'x / (ox1 - cx), c'y / (oy1 - cy))`
+//! (alpha = 1: the whole source field of view is kept), `K' = (s fx, s fy, c'x, c'y)` in
+//! the pixel-centre convention (DUSt3R stores it +0.5, COLMAP convention). A model that
+//! folds over inside the image (Jacobian determinant <= 0 at an output pixel whose source is
+//! in the image) or gives no positive `s` is rejected ([`UndistortError::BadCamera`]).
 //!
 //! **Resampling** ([`UndistortMap`]): each output pixel centre `(u, v)` is unprojected with the
-//! pinhole K, projected with the fisheye model to a source position `(sx, sy)`, and sampled
-//! bilinearly in f64 (taps `floor`, `floor + 1`, weights from the fractional parts; OpenCV
-//! quantises the position to 1/32 px, this does not). Positions outside
-//! `[0, W-1] x [0, H-1]` give RGB 0 (OpenCV's `BORDER_CONSTANT`, as the official toolkit)
-//! and mask 0. Masks (255 = valid, 0 = anonymised) are resampled bilinearly, rounded to the
-//! nearest integer (OpenCV's `saturate_cast`), and every value below 255 becomes 0
-//! (toolkit: "valid: 255, invalid: 0"), so a pixel is valid only when the anonymised taps
-//! carry less than 1/510 of the weight.
+//! pinhole K, projected with the lens model to a source position `(sx, sy)` (OpenCV's
+//! `initUndistortRectifyMap`), and
+//! * RGB ([`UndistortMap::remap_u8`]) is sampled bilinearly in f64 (taps `floor`, `floor + 1`,
+//!   weights from the fractional parts; OpenCV quantises the position to 1/32 px, this does
+//!   not). Positions outside `[0, W-1] x [0, H-1]` give RGB 0 (OpenCV's `BORDER_CONSTANT`, as
+//!   the official toolkit; DUSt3R's iPhone path reflects the image into that border
+//!   (`BORDER_REFLECT_101`) with a valid mask there, which is not copied);
+//! * depth and the iPhone masks ([`UndistortMap::remap_nearest`]) take the source pixel
+//!   `(round(sx), round(sy))` and 0 outside: depth is never interpolated (across an edge a
+//!   blend is a surface that does not exist), and the mask of a depth pixel is the mask of the
+//!   pixel its depth came from;
+//! * DSLR masks ([`UndistortMap::remap_mask`], 255 = valid, 0 = anonymised) are resampled
+//!   bilinearly, rounded to the nearest integer (OpenCV's `saturate_cast`), and every value
+//!   below 255 becomes 0 (toolkit: "valid: 255, invalid: 0"), so a pixel is valid only when
+//!   the anonymised taps carry less than 1/510 of the weight (the depth is rendered at the
+//!   exact pinhole pixel there, not resampled).
+//!
+//! The output has the input's size.
+
+mod fisheye;
+mod radtan;
+
+pub use fisheye::{pinhole_for_fisheye, Fisheye};
+pub use radtan::{pinhole_for_radtan, RadTan, OPENCV_UNDISTORT_ITERS};
 
 use geloc_core::Intrinsics;
-
-/// Newton iterations of the inverse fisheye model.
-const NEWTON_ITERS: usize = 20;
-
-/// An OpenCV fisheye camera in the pixel-centre convention.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fisheye {
-    /// Focal length x, pixels.
-    pub fx: f64,
-    /// Focal length y, pixels.
-    pub fy: f64,
-    /// Principal point x, pixel-centre convention.
-    pub cx: f64,
-    /// Principal point y, pixel-centre convention.
-    pub cy: f64,
-    /// `k1 k2 k3 k4`.
-    pub k: [f64; 4],
-}
 
 /// Errors of the undistortion set-up.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum UndistortError {
-    /// Parameters that give no usable camera.
-    #[error("fisheye camera: {0}")]
+    /// Parameters that give no usable camera (non-finite, or a model that is not invertible).
+    #[error("distorted camera: {0}")]
     BadCamera(String),
     /// Image buffers whose size does not match.
-    #[error("buffer of {got} bytes, expected {expected} for the image size")]
+    #[error("buffer of {got} values, expected {expected} for the image size")]
     BufferSize {
-        /// Bytes given.
+        /// Values given.
         got: usize,
-        /// Bytes expected.
+        /// Values expected.
         expected: usize,
     },
 }
 
-impl Fisheye {
-    /// Checks that the parameters are finite and the focal lengths positive.
-    pub fn validate(&self) -> Result<(), UndistortError> {
-        let all = [self.fx, self.fy, self.cx, self.cy, self.k[0], self.k[1], self.k[2], self.k[3]];
-        if all.iter().any(|v| !v.is_finite()) || self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(UndistortError::BadCamera(format!("parameters {all:?}")));
-        }
-        Ok(())
-    }
+/// A distorted camera of one of the supported OpenCV lens models.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Lens<'a> {
+    /// `cv::fisheye` (COLMAP `OPENCV_FISHEYE`).
+    Fisheye(&'a Fisheye),
+    /// Radial-tangential `k1 k2 p1 p2` (COLMAP `OPENCV`).
+    RadTan(&'a RadTan),
+}
 
-    /// `theta_d` of `theta`.
-    fn theta_d(&self, t: f64) -> f64 {
-        let t2 = t * t;
-        let [k1, k2, k3, k4] = self.k;
-        t * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+impl<'a> From<&'a Fisheye> for Lens<'a> {
+    fn from(f: &'a Fisheye) -> Self {
+        Lens::Fisheye(f)
     }
+}
 
-    /// Pixel of the normalised pinhole coordinates `(a, b) = (x / z, y / z)`, `z > 0`.
+impl<'a> From<&'a RadTan> for Lens<'a> {
+    fn from(r: &'a RadTan) -> Self {
+        Lens::RadTan(r)
+    }
+}
+
+impl Lens<'_> {
+    /// Source pixel of the normalised pinhole coordinates `(a, b)`.
     pub fn project_normalized(&self, a: f64, b: f64) -> (f64, f64) {
-        let r = a.hypot(b);
-        let s = if r < 1e-15 { 1.0 } else { self.theta_d(r.atan()) / r };
-        (self.fx * s * a + self.cx, self.fy * s * b + self.cy)
+        match self {
+            Lens::Fisheye(f) => f.project_normalized(a, b),
+            Lens::RadTan(r) => r.project_normalized(a, b),
+        }
     }
 
-    /// Normalised pinhole coordinates of pixel `(u, v)` (inverse of
-    /// [`Fisheye::project_normalized`]); `None` when Newton's method does not reach a ray in
-    /// front of the camera.
-    pub fn unproject_normalized(&self, u: f64, v: f64) -> Option<(f64, f64)> {
-        let (xd, yd) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
-        let td = xd.hypot(yd);
-        if td < 1e-15 {
-            return Some((xd, yd));
+    /// The pinhole camera a `width x height` image of this lens is undistorted to (the rule
+    /// of its model, module docs).
+    pub fn pinhole(&self, width: usize, height: usize) -> Result<Intrinsics, UndistortError> {
+        match self {
+            Lens::Fisheye(f) => pinhole_for_fisheye(f, width, height),
+            Lens::RadTan(r) => pinhole_for_radtan(r, width, height),
         }
-        let [k1, k2, k3, k4] = self.k;
-        let mut t = td.min(std::f64::consts::FRAC_PI_2);
-        for _ in 0..NEWTON_ITERS {
-            let t2 = t * t;
-            let f = self.theta_d(t) - td;
-            let df = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)));
-            if df.abs() < 1e-15 {
-                return None;
-            }
-            t -= f / df;
-        }
-        if !(t.is_finite() && t > 0.0 && t < std::f64::consts::FRAC_PI_2) {
-            return None;
-        }
-        if (self.theta_d(t) - td).abs() > 1e-9 * td.max(1.0) {
-            return None;
-        }
-        let s = t.tan() / td;
-        Some((xd * s, yd * s))
     }
 }
 
-/// The pinhole camera the fisheye image of size `width x height` is undistorted to (see the
-/// module documentation).
-pub fn pinhole_for_fisheye(
-    cam: &Fisheye,
-    width: usize,
-    height: usize,
-) -> Result<Intrinsics, UndistortError> {
-    cam.validate()?;
-    let (w, h) = (width as f64, height as f64);
-    let (hw, hh) = ((width / 2) as f64, (height / 2) as f64);
-    let pts = [(hw, 0.0), (w, hh), (hw, h), (0.0, hh)];
-    let mut und = [(0.0, 0.0); 4];
-    for (o, &(u, v)) in und.iter_mut().zip(&pts) {
-        *o = cam.unproject_normalized(u, v).ok_or_else(|| {
-            UndistortError::BadCamera(format!("edge point ({u}, {v}) has no inverse"))
-        })?;
-    }
-    let aspect = cam.fx / cam.fy;
-    let cnx = und.iter().map(|p| p.0).sum::<f64>() / 4.0;
-    let cny = und.iter().map(|p| p.1).sum::<f64>() / 4.0 * aspect;
-    let ys: Vec<f64> = und.iter().map(|p| p.1 * aspect).collect();
-    let minx = und.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-    let maxx = und.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
-    let miny = ys.iter().copied().fold(f64::INFINITY, f64::min);
-    let maxy = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let f = [
-        w * 0.5 / (cnx - minx),
-        w * 0.5 / (maxx - cnx),
-        h * 0.5 * aspect / (cny - miny),
-        h * 0.5 * aspect / (maxy - cny),
-    ]
-    .into_iter()
-    .fold(f64::NEG_INFINITY, f64::max);
-    if !(f.is_finite() && f > 0.0) {
-        return Err(UndistortError::BadCamera(format!("new focal length {f}")));
-    }
-    Intrinsics::new(f, f / aspect, (w - 1.0) / 2.0, (h - 1.0) / 2.0)
-        .map_err(|e| UndistortError::BadCamera(e.to_string()))
-}
-
-/// Per output pixel, the source position in the fisheye image (NaN when outside it).
+/// Per output pixel, the source position in the distorted image (NaN when outside it).
 #[derive(Debug, Clone)]
 pub struct UndistortMap {
     /// Output (and source) width.
@@ -173,14 +134,16 @@ pub struct UndistortMap {
 }
 
 impl UndistortMap {
-    /// The map from pinhole `k` (output) pixels to `cam` (source) pixels, both `width x height`.
-    pub fn new(cam: &Fisheye, k: &Intrinsics, width: usize, height: usize) -> Self {
+    /// The map from pinhole `k` (output) pixels to `lens` (source) pixels, both
+    /// `width x height`.
+    pub fn new<'a>(lens: impl Into<Lens<'a>>, k: &Intrinsics, width: usize, height: usize) -> Self {
+        let lens = lens.into();
         let (wm, hm) = ((width as f64) - 1.0, (height as f64) - 1.0);
         let mut src = Vec::with_capacity(width * height);
         for v in 0..height {
             for u in 0..width {
                 let (a, b) = ((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy);
-                let (sx, sy) = cam.project_normalized(a, b);
+                let (sx, sy) = lens.project_normalized(a, b);
                 let inside = (0.0..=wm).contains(&sx) && (0.0..=hm).contains(&sy);
                 src.push(if inside { [sx, sy] } else { [f64::NAN; 2] });
             }
@@ -243,5 +206,26 @@ impl UndistortMap {
         (0..self.width * self.height)
             .map(|i| if self.taps(i).is_some() { 255 } else { 0 })
             .collect()
+    }
+
+    /// Source pixel of output pixel `i` by nearest neighbour (`round`), `None` outside.
+    fn nearest(&self, i: usize) -> Option<usize> {
+        let [sx, sy] = *self.src.get(i)?;
+        if sx.is_nan() || sy.is_nan() {
+            return None;
+        }
+        let (x, y) = (sx.round() as usize, sy.round() as usize);
+        Some(y.min(self.height - 1) * self.width + x.min(self.width - 1))
+    }
+
+    /// Resamples per-pixel values by nearest neighbour (`round` of the source position; no
+    /// value is ever interpolated, so depth never blends across an edge); `outside` where the
+    /// source position is outside the image.
+    pub fn remap_nearest<T: Copy>(&self, src: &[T], outside: T) -> Result<Vec<T>, UndistortError> {
+        let expected = self.width * self.height;
+        if src.len() != expected {
+            return Err(UndistortError::BufferSize { got: src.len(), expected });
+        }
+        Ok((0..expected).map(|i| self.nearest(i).map_or(outside, |j| src[j])).collect())
     }
 }

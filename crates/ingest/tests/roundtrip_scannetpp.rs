@@ -6,7 +6,9 @@
 //! mesh PLY): K within 1e-6 px after the -0.5 px COLMAP conversion, poses 1e-9, depth within
 //! the storage's quantisation (mesh depth: median relative error vs the analytic depth),
 //! masks applied, cross-frame consistency, the undistorted image against an exact pinhole
-//! render of the same scene, and bad input.
+//! render of the same scene, and bad input. Scene 1 (odd) has a distorted iPhone `OPENCV`
+//! camera: its ground truth is the undistorted camera (roundtrip_scannetpp_distorted.rs
+//! checks it against an independent implementation of the rule).
 
 mod common;
 
@@ -268,7 +270,8 @@ fn scannetpp_bad_input() {
     let scene = scenes[0].clone();
     let sdir = dir.path().join("data").join(scene_id(0));
     let idir = sdir.join("iphone");
-    // iPhone 0: missing image; 1: truncated depth; 2: corrupt JPEG; 3: distorted camera.
+    // iPhone 0: missing image; 1: truncated depth; 2: corrupt JPEG; 3: a distortion that folds
+    // over inside the image (not invertible).
     std::fs::remove_file(idir.join("rgb/frame_000000.jpg")).unwrap();
     let d = idir.join("depth/frame_000010.png");
     let b = std::fs::read(&d).unwrap();
@@ -279,7 +282,7 @@ fn scannetpp_bad_input() {
         .lines()
         .map(|l| {
             if l.starts_with("4 ") {
-                l.trim_end().replace(" 0 0 0 0", " 0.1 0 0 0")
+                l.trim_end().replace(" 0 0 0 0", " -0.9 0 0 0")
             } else {
                 l.into()
             }
@@ -299,10 +302,12 @@ fn scannetpp_bad_input() {
         ("frame_000000", "missing_image"),
         ("frame_000010", "bad_depth"),
         ("frame_000020", "bad_image"),
-        ("frame_000030", "distorted_camera"),
+        ("frame_000030", "invalid_distortion"),
     ];
     assert_eq!(reasons, want.map(|(a, b)| (a.to_string(), b)));
     assert!(r.skips[3].detail.contains("frame_000010.png"));
+    assert!(r.skips[5].detail.contains("cameras."), "{}", r.skips[5].detail);
+    assert!(r.skips[5].detail.contains("not invertible"), "{}", r.skips[5].detail);
     assert_eq!(r.views.len(), 3 + 1);
     // Mesh missing, then truncated: every DSLR frame is skipped, the iPhone frames remain.
     let mesh = sdir.join("scans/mesh_aligned_0.05.ply");

@@ -11,10 +11,8 @@
 //! them in its ScanNet++ scenes. Poses from `images.txt` (world-to-camera). All intrinsics
 //! are delivered in the pixel-centre convention (COLMAP's +0.5 is removed; DUSt3R's processed
 //! ScanNet++ intrinsics keep it and its loaders read them as OpenCV, the upstream bug not
-//! copied). Metric.
-//!
-//! Not implemented (frame skips with a reason, never silent): iPhone cameras with non-zero
-//! `OPENCV` distortion (`distorted_camera`).
+//! copied). Metric. Distorted cameras of both devices are undistorted to a pinhole camera
+//! ([`crate::undistort`]: DSLR `OPENCV_FISHEYE`, iPhone `OPENCV`).
 
 mod dslr;
 mod iphone;
@@ -109,6 +107,7 @@ impl Adapter for ScannetPp {
             .collect();
         let bin =
             if imodel.is_some() { iphone::load_depth_bin(&idir, &wanted, limits) } else { None };
+        let mut iphone = iphone::IphoneReader::new(scene, idir.clone(), bin);
         let mut dslr = dmodel.as_ref().map(|_| dslr::DslrReader::new(scene, &sdir, limits));
         let cam = |m: &Option<Model>, im: &Image| {
             m.as_ref().and_then(|m| m.cameras.get(&im.camera_id)).cloned()
@@ -116,7 +115,7 @@ impl Adapter for ScannetPp {
         send_frames(&scene.name, frames, sink, |stem, (dev, name, im)| match dev {
             Device::Iphone => {
                 let c = cam(&imodel, im);
-                iphone::iphone_view(scene, &idir, &name, stem, im, c.as_ref(), bin.as_ref(), limits)
+                iphone.view(&name, stem, im, c.as_ref(), limits)
             }
             Device::Dslr => {
                 let c = cam(&dmodel, im);

@@ -11,6 +11,7 @@ pub mod realestate10k;
 pub mod scannetpp;
 pub mod scannetpp_depth_bin;
 pub mod scannetpp_dslr;
+pub mod scannetpp_opencv;
 pub mod staticthings3d;
 pub mod waymo;
 pub(crate) mod waymo_pb;

@@ -15,8 +15,11 @@
 //! ```
 //!
 //! Forward conversion written here: COLMAP `images.txt` world-to-camera qvec/tvec, the
-//! `OPENCV` camera with the principal point in COLMAP's pixel-edge convention (`cx + 0.5`)
-//! and zero distortion (the synthetic camera is a pinhole). Frame `NNNNNN` is `10 i` (the
+//! `OPENCV` camera with the principal point in COLMAP's pixel-edge convention (`cx + 0.5`),
+//! with zero distortion in even scenes and [`IPHONE_DISTORTION`] in odd ones
+//! ([`super::scannetpp_opencv`]: their RGB and depth are rendered through the distorted
+//! lens, and the ground truth is the undistorted pinhole camera and the nearest-neighbour
+//! remap of the stored depth and mask that DUSt3R's undistortion gives). Frame `NNNNNN` is `10 i` (the
 //! extraction keeps every 10th video frame). Each mask has an anonymised rectangle in the
 //! upper-left quarter; the ground-truth depth is 0 there (DUSt3R: `depth[mask < 255] = 0`).
 //!
@@ -34,14 +37,22 @@
 
 use std::path::Path;
 
-use geloc_synth::{Rig, Scene, SceneSpec};
+use geloc_core::DepthMap;
+use geloc_synth::{Frame, Rig, Scene, SceneSpec};
+use rayon::prelude::*;
 
 use super::common::{
     cam_from_world_rt, jpeg_rgb, k4, m4, png_gray16, png_gray8, quat_from_rot, scene_seed, size,
     write, write_gt_depth, write_gt_scene, GtFrame, GtScene,
 };
 use super::scannetpp_depth_bin::{self as dbin, FramePayload};
-use super::scannetpp_dslr::{dslr_cameras_txt, dslr_size, ply_bytes, scene_mesh, write_dslr_frame};
+use super::scannetpp_dslr::{
+    dslr_cameras_txt, dslr_size, ply_bytes, scene_mesh, shade, write_dslr_frame,
+};
+use super::scannetpp_opencv::{
+    iphone_distorted, nearest_source, ray_depth, undistort_pixel, undistorted_k, world_ray,
+    IPHONE_DISTORTION,
+};
 use crate::{Layout, LayoutError, LayoutSpec, WriteSummary};
 
 /// The ScanNet++ writer (iPhone, DSLR, mesh).
@@ -144,7 +155,8 @@ impl Layout for ScannetPp {
             let mesh = scene_mesh(&scene);
             write(&scene_dir.join("scans").join("mesh_aligned_0.05.ply"), &ply_bytes(&mesh))?;
             summary.files += 4;
-            summary.files += write_iphone(out, &sid, &scene, spec.frames, mode, &mut gt)?;
+            let lens = iphone_distorted(k).then_some(IPHONE_DISTORTION);
+            summary.files += write_iphone(out, &sid, &scene, spec.frames, (mode, lens), &mut gt)?;
             summary.frames += spec.frames;
             write_gt_scene(out, &gt)?;
             summary.files += 1;
@@ -162,7 +174,7 @@ fn write_iphone(
     sid: &str,
     scene: &Scene,
     frames: usize,
-    mode: IphoneDepth,
+    (mode, lens): (IphoneDepth, Option<[f64; 4]>),
     gt: &mut GtScene,
 ) -> Result<usize, LayoutError> {
     let idir = out.join("data").join(sid).join("iphone");
@@ -171,9 +183,14 @@ fn write_iphone(
     let mut ims = String::from(COLMAP_IMS_HEADER);
     let mut bin_frames: Vec<(Vec<f32>, FramePayload)> = Vec::new();
     for i in 0..frames {
-        let f = scene.render_frame(2 * i)?;
+        let f = match lens {
+            None => scene.render_frame(2 * i)?,
+            Some(d) => render_distorted(scene, 2 * i, &d)?,
+        };
         let stem = format!("frame_{:06}", 10 * i);
         let (w, h) = (f.width, f.height);
+        let kk = &f.intrinsics;
+        let cam = [kk.fx, kk.fy, kk.cx, kk.cy];
         write(&idir.join(format!("rgb/{stem}.jpg")), &jpeg_rgb(w, h, &f.rgb, 90)?)?;
         let mask: Vec<u8> =
             (0..w * h).map(|p| if anonymised(p % w, p / w, w, h) { 0 } else { 255 }).collect();
@@ -194,7 +211,12 @@ fn write_iphone(
                 for x in 0..dw {
                     let u = (x as f64 + 0.5) * w as f64 / dw as f64 - 0.5;
                     let v = (y as f64 + 0.5) * h as f64 / dh as f64 - 0.5;
-                    let z = scene.depth_at(2 * i, u, v)?.unwrap_or(0.0);
+                    let z = match lens {
+                        None => scene.depth_at(2 * i, u, v)?.unwrap_or(0.0),
+                        Some(d) => undistort_pixel(&cam, &d, u, v).map_or(0.0, |(x, y)| {
+                            f64::from(ray_depth(scene, &f.world_from_cam, x, y))
+                        }),
+                    };
                     d.push(if z > 0.0 && z * 1000.0 <= 65535.0 { z as f32 } else { 0.0 });
                 }
             }
@@ -227,11 +249,30 @@ fn write_iphone(
         };
         let gt_depth: Vec<f32> =
             gt_full.iter().zip(&mask).map(|(&z, &m)| if m == 255 { z } else { 0.0 }).collect();
+        // Distorted lens: the adapter delivers the undistorted camera and the nearest remap.
+        let (gt_k, gt_depth) = match lens {
+            None => (k4(kk), gt_depth),
+            Some(d) => {
+                let kp = undistorted_k(&cam, &d, w, h);
+                let z = (0..w * h)
+                    .map(|p| {
+                        nearest_source(&cam, &d, &kp, (p % w, p / w), (w, h))
+                            .map_or(0.0, |j| gt_depth[j])
+                    })
+                    .collect();
+                (kp, z)
+            }
+        };
         let depth_name = write_gt_depth(out, sid, gt.frames.len(), &gt_depth)?;
-        let kk = &f.intrinsics;
         let id = i + 1;
+        let dist = lens.unwrap_or([0.0; 4]);
+        let dist_txt = if lens.is_some() {
+            format!("{} {} {} {}", dist[0], dist[1], dist[2], dist[3])
+        } else {
+            "0 0 0 0".to_owned()
+        };
         cams.push_str(&format!(
-            "{id} OPENCV {w} {h} {} {} {} {} 0 0 0 0\n",
+            "{id} OPENCV {w} {h} {} {} {} {} {dist_txt}\n",
             kk.fx,
             kk.fy,
             kk.cx + 0.5,
@@ -247,7 +288,7 @@ fn write_iphone(
             frame_id: stem,
             width: w,
             height: h,
-            k: k4(kk),
+            k: gt_k,
             world_from_cam: m4(&f.world_from_cam),
             depth_f32: Some(depth_name),
             depth_tolerance: tolerance,
@@ -270,4 +311,37 @@ fn write_iphone(
     write(&cdir.join("images.txt"), ims.as_bytes())?;
     write(&cdir.join("points3D.txt"), b"# 3D point list\n")?;
     Ok(files + 3)
+}
+
+/// Frame `view` of `scene` seen through the distorted lens `d` (same K, pose and size as the
+/// pinhole frame): each pixel centre is undistorted and its exact ray shaded and cast (depth
+/// 0 where the inverse does not converge or nothing is hit).
+fn render_distorted(scene: &Scene, view: usize, d: &[f64; 4]) -> Result<Frame, LayoutError> {
+    let v = scene.view(view)?;
+    let (w, h) = (scene.spec().width, scene.spec().height);
+    let k = v.intrinsics;
+    let cam = [k.fx, k.fy, k.cx, k.cy];
+    let pose = v.world_from_cam;
+    let px: Vec<([u8; 3], f32)> = (0..w * h)
+        .into_par_iter()
+        .map(|p| match undistort_pixel(&cam, d, (p % w) as f64, (p / w) as f64) {
+            Some((x, y)) => (shade(scene, &world_ray(&pose, x, y)), ray_depth(scene, &pose, x, y)),
+            None => ([0, 0, 0], 0.0),
+        })
+        .collect();
+    let rgb = px.iter().flat_map(|p| p.0).collect();
+    let depth = DepthMap::from_f32(w, h, px.iter().map(|p| p.1).collect())
+        .map_err(|e| LayoutError::Encode { what: "depth", detail: e.to_string() })?
+        .0;
+    Ok(Frame {
+        index: view,
+        width: w,
+        height: h,
+        rgb,
+        depth,
+        intrinsics: k,
+        world_from_cam: pose,
+        camera: v.camera,
+        group: v.group,
+    })
 }

@@ -199,7 +199,12 @@ impl<'a> DslrReader<'a> {
 }
 
 /// Decodes a colour image to RGB8 of the expected size.
-fn decode_rgb(img: &RgbImage, w: u32, h: u32, limits: &Limits) -> Result<Vec<u8>, ErrorKind> {
+pub(crate) fn decode_rgb(
+    img: &RgbImage,
+    w: u32,
+    h: u32,
+    limits: &Limits,
+) -> Result<Vec<u8>, ErrorKind> {
     limits.array_bytes(&[u64::from(w), u64::from(h)], 3)?;
     let decoded = image::load_from_memory(&img.bytes).map_err(|e| ErrorKind::decode("image", e))?;
     let rgb = decoded.to_rgb8();
@@ -210,7 +215,7 @@ fn decode_rgb(img: &RgbImage, w: u32, h: u32, limits: &Limits) -> Result<Vec<u8>
 }
 
 /// Encodes RGB8 as PNG.
-fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<RgbImage, ErrorKind> {
+pub(crate) fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<RgbImage, ErrorKind> {
     let mut out = Vec::new();
     image::ImageEncoder::write_image(
         image::codecs::png::PngEncoder::new(&mut out),

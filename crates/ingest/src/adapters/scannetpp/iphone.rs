@@ -4,11 +4,17 @@
 //! source, and its float32 frames are not truncated to millimetres) or else the extracted
 //! `iphone/depth/<stem>.png` (uint16 mm).
 //!
-//! Intrinsics: COLMAP `PINHOLE`/`SIMPLE_PINHOLE`, or `OPENCV` whose four distortion
-//! coefficients are all 0, converted from COLMAP's pixel-edge principal point by
-//! `geloc_core::convert::colmap` (the DUSt3R +0.5 px bug is not copied). `OPENCV` with
-//! non-zero distortion is skipped (`distorted_camera`: the iPhone undistortion DUSt3R does,
-//! `getOptimalNewCameraMatrix(alpha = 1)`, is not implemented).
+//! Intrinsics: COLMAP `PINHOLE`/`SIMPLE_PINHOLE`, or `OPENCV`, converted from COLMAP's
+//! pixel-edge principal point by `geloc_core::convert::colmap` (the DUSt3R +0.5 px bug is not
+//! copied). An `OPENCV` camera whose four distortion coefficients are all 0 is a pinhole and
+//! its frames pass through untouched. With non-zero `k1, k2, p1, p2` the frame is undistorted
+//! as DUSt3R's `preprocess_scannetpp.py` does it (`getOptimalNewCameraMatrix(alpha = 1,
+//! centerPrincipalPoint = True)` + `initUndistortRectifyMap`, [`crate::undistort`]): the
+//! delivered K is that pinhole camera (pixel-centre convention), the RGB is resampled
+//! bilinearly (0 outside the source image) and re-encoded as PNG, and the depth (after the
+//! resize below) and the mask are resampled by nearest neighbour (never interpolated; 0
+//! outside the source image). A distortion that is not invertible over the image, or that
+//! gives no positive scale, skips the frame (`invalid_distortion`, naming `cameras.*`).
 //!
 //! **Resolution.** The real iPhone depth is 256 x 192 and the RGB 1920 x 1440. The view keeps
 //! the RGB untouched with its own K and the depth is resampled to the RGB size by nearest
@@ -24,16 +30,18 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use geloc_core::convert::colmap::{pinhole_intrinsics, world_from_cam};
-use geloc_core::DepthMap;
+use geloc_core::convert::colmap::{opencv_from_colmap, pinhole_intrinsics, world_from_cam};
+use geloc_core::{DepthMap, Intrinsics};
 
+use super::dslr::{decode_rgb, encode_png};
 use super::NAME;
 use crate::adapter::{DepthSource, RawView, SceneRef};
-use crate::adapters::common::{apply_mask, load_rgb, Fault};
+use crate::adapters::common::{apply_mask, load_rgb, read_mask_png, Fault};
 use crate::formats::colmap::{Camera, CameraModel, Image};
 use crate::formats::depth_bin::{read_depth_bin, DEPTH_HEIGHT, DEPTH_WIDTH};
 use crate::formats::png16::read_png16;
 use crate::limits::Limits;
+use crate::undistort::{pinhole_for_radtan, RadTan, UndistortMap};
 
 /// The `depth.bin` frames of a scene (or why they cannot be read).
 pub(crate) type BinFrames = Result<BTreeMap<usize, Vec<f32>>, Fault>;
@@ -68,89 +76,185 @@ pub fn nearest_resize(src: &[f32], (sw, sh): (usize, usize), (w, h): (usize, usi
     out
 }
 
-/// The view of iPhone image `im` (file `name`, id `stem`).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn iphone_view(
-    scene: &SceneRef,
-    idir: &Path,
-    name: &str,
-    stem: &str,
-    im: &Image,
-    cam: Option<&Camera>,
-    bin: Option<&BinFrames>,
-    limits: &Limits,
-) -> Result<RawView, Fault> {
-    let mdir = idir.join("colmap");
-    let img_path = idir.join("rgb").join(name);
-    let (rgb, w, h) = load_rgb(&img_path, limits)?;
-    let cams_file = mdir.join("cameras.*");
-    let cam = cam.ok_or_else(|| {
-        Fault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
-    })?;
-    let (model, params): (&str, &[f64]) = match (cam.model, cam.params.as_slice()) {
-        (CameraModel::OpenCv, [_, _, _, _, dist @ ..]) => {
-            if dist.iter().any(|d| *d != 0.0) {
-                return Err(Fault::new(
-                    &cams_file,
-                    "distorted_camera",
-                    format!("OPENCV distortion {dist:?}: undistortion is not implemented"),
-                ));
+/// Per-camera undistortion of the iPhone stream: the delivered pinhole K and the resampling
+/// map (None: the camera is already a pinhole).
+type CameraPlan = (Intrinsics, Option<UndistortMap>);
+
+/// The pinhole K and undistortion map of COLMAP camera `cam` (model docs).
+fn camera_plan(cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<CameraPlan, Fault> {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    match (cam.model, cam.params.as_slice()) {
+        (CameraModel::OpenCv, [fx, fy, cx, cy, k1, k2, p1, p2]) => {
+            let dist = [*k1, *k2, *p1, *p2];
+            let pp = opencv_from_colmap(&Intrinsics { fx: *fx, fy: *fy, cx: *cx, cy: *cy });
+            if dist.iter().all(|d| *d == 0.0) {
+                let k = pinhole_intrinsics("PINHOLE", &cam.params[..4])
+                    .map_err(|e| Fault::new(cams_file, "invalid_intrinsics", e))?;
+                return Ok((k, None));
             }
-            ("PINHOLE", &cam.params[..4])
+            let lens = RadTan { fx: *fx, fy: *fy, cx: pp.cx, cy: pp.cy, k: dist };
+            // The map (16 bytes per pixel) is the largest allocation.
+            limits
+                .array_bytes(&[cam.width, cam.height], 16)
+                .map_err(|e| Fault::new(cams_file, "invalid_distortion", e))?;
+            let k = pinhole_for_radtan(&lens, w, h).map_err(|e| {
+                Fault::new(
+                    cams_file,
+                    "invalid_distortion",
+                    format!("{}: camera {}: {e}", cams_file.display(), cam.id),
+                )
+            })?;
+            Ok((k, Some(UndistortMap::new(&lens, &k, w, h))))
         }
-        _ => (cam.model.name(), &cam.params),
+        _ => {
+            let k = pinhole_intrinsics(cam.model.name(), &cam.params)
+                .map_err(|e| Fault::new(cams_file, "invalid_intrinsics", e))?;
+            Ok((k, None))
+        }
+    }
+}
+
+/// Reads the iPhone frames of one scene (camera plans cached per camera id).
+pub(crate) struct IphoneReader<'a> {
+    pub scene: &'a SceneRef,
+    pub idir: PathBuf,
+    pub bin: Option<BinFrames>,
+    plans: BTreeMap<u32, Result<CameraPlan, Fault>>,
+}
+
+impl<'a> IphoneReader<'a> {
+    /// A reader of `idir` (`<scene>/iphone`) with the scene's `depth.bin` frames, if any.
+    pub fn new(scene: &'a SceneRef, idir: PathBuf, bin: Option<BinFrames>) -> Self {
+        Self { scene, idir, bin, plans: BTreeMap::new() }
+    }
+
+    /// The view of iPhone image `im` (file `name`, id `stem`).
+    pub fn view(
+        &mut self,
+        name: &str,
+        stem: &str,
+        im: &Image,
+        cam: Option<&Camera>,
+        limits: &Limits,
+    ) -> Result<RawView, Fault> {
+        let idir = self.idir.clone();
+        let mdir = idir.join("colmap");
+        let img_path = idir.join("rgb").join(name);
+        let (rgb, w, h) = load_rgb(&img_path, limits)?;
+        let cams_file = mdir.join("cameras.*");
+        let cam = cam.ok_or_else(|| {
+            Fault::new(&cams_file, "missing_intrinsics", format!("no camera {}", im.camera_id))
+        })?;
+        if (cam.width, cam.height) != (u64::from(w), u64::from(h)) {
+            return Err(Fault::new(
+                &cams_file,
+                "size_mismatch",
+                format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
+            ));
+        }
+        let plan = self
+            .plans
+            .entry(cam.id)
+            .or_insert_with(|| camera_plan(cam, &cams_file, limits))
+            .as_ref()
+            .map_err(|f| Fault::new(&f.path, f.reason, &f.detail))?;
+        let (k, map) = (plan.0, plan.1.as_ref());
+        let pose = world_from_cam(im.qvec, im.tvec)
+            .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
+        let rgb = match map {
+            None => rgb,
+            Some(map) => {
+                let pixels = decode_rgb(&rgb, w, h, limits)
+                    .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
+                let und =
+                    map.remap_u8(&pixels, 3).map_err(|e| Fault::new(&img_path, "bad_image", e))?;
+                encode_png(&und, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?
+            }
+        };
+        let depth = match raw_depth(&idir, stem, self.bin.as_ref(), limits)? {
+            None => None,
+            Some((path, dw, dh, data)) => {
+                let (wu, hu) = (w as usize, h as usize);
+                limits
+                    .array_bytes(&[u64::from(w), u64::from(h)], 4)
+                    .map_err(|e| Fault::new(&path, "bad_depth", e))?;
+                if dw == 0 || dh == 0 || dw * hu != dh * wu {
+                    return Err(Fault::new(
+                        &path,
+                        "depth_size_mismatch",
+                        format!("{}: depth is {dw}x{dh}, image is {w}x{h}", path.display()),
+                    ));
+                }
+                let full = if (dw, dh) == (wu, hu) {
+                    data
+                } else {
+                    nearest_resize(&data, (dw, dh), (wu, hu))
+                };
+                let full = match map {
+                    None => full,
+                    Some(map) => map
+                        .remap_nearest(&full, 0.0)
+                        .map_err(|e| Fault::new(&path, "bad_depth", e))?,
+                };
+                let (mut d, _) = DepthMap::from_f32(wu, hu, full)
+                    .map_err(|e| Fault::new(&path, "bad_depth", e))?;
+                let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
+                if mpath.is_file() {
+                    apply_iphone_mask(&mut d, &mpath, (w, h), map, limits)?;
+                }
+                Some(d)
+            }
+        };
+        Ok(RawView {
+            dataset: NAME,
+            scene: self.scene.name.clone(),
+            frame_id: stem.to_owned(),
+            rgb,
+            width: w,
+            height: h,
+            depth_source: if depth.is_some() { DepthSource::Dataset } else { DepthSource::None },
+            depth,
+            intrinsics: k,
+            world_from_cam: pose,
+            metric: true,
+            has_depth: true,
+            source: img_path,
+        })
+    }
+}
+
+/// Zeroes the depth where the mask (resampled by `map` by nearest neighbour, if any) is below
+/// 255.
+fn apply_iphone_mask(
+    d: &mut DepthMap,
+    mpath: &Path,
+    (w, h): (u32, u32),
+    map: Option<&UndistortMap>,
+    limits: &Limits,
+) -> Result<(), Fault> {
+    let Some(map) = map else {
+        return apply_mask(d, mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits);
     };
-    let k = pinhole_intrinsics(model, params)
-        .map_err(|e| Fault::new(&cams_file, "invalid_intrinsics", e))?;
-    if (cam.width, cam.height) != (u64::from(w), u64::from(h)) {
+    let mask = read_mask_png(mpath, limits).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
+    if (mask.width, mask.height) != (w, h) {
         return Err(Fault::new(
-            &cams_file,
-            "size_mismatch",
-            format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
+            mpath,
+            "mask_size_mismatch",
+            format!(
+                "{}: mask is {}x{}, image is {w}x{h}",
+                mpath.display(),
+                mask.width,
+                mask.height
+            ),
         ));
     }
-    let pose = world_from_cam(im.qvec, im.tvec)
-        .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
-    let depth = match raw_depth(idir, stem, bin, limits)? {
-        None => None,
-        Some((path, dw, dh, data)) => {
-            let (wu, hu) = (w as usize, h as usize);
-            limits
-                .array_bytes(&[u64::from(w), u64::from(h)], 4)
-                .map_err(|e| Fault::new(&path, "bad_depth", e))?;
-            if dw == 0 || dh == 0 || dw * hu != dh * wu {
-                return Err(Fault::new(
-                    &path,
-                    "depth_size_mismatch",
-                    format!("{}: depth is {dw}x{dh}, image is {w}x{h}", path.display()),
-                ));
-            }
-            let full =
-                if (dw, dh) == (wu, hu) { data } else { nearest_resize(&data, (dw, dh), (wu, hu)) };
-            let (mut d, _) =
-                DepthMap::from_f32(wu, hu, full).map_err(|e| Fault::new(&path, "bad_depth", e))?;
-            let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
-            if mpath.is_file() {
-                apply_mask(&mut d, &mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits)?;
-            }
-            Some(d)
+    let m = map.remap_nearest(&mask.data, 0).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
+    for (z, &v) in d.data_mut().iter_mut().zip(&m) {
+        if v < 255 {
+            *z = 0.0;
         }
-    };
-    Ok(RawView {
-        dataset: NAME,
-        scene: scene.name.clone(),
-        frame_id: stem.to_owned(),
-        rgb,
-        width: w,
-        height: h,
-        depth_source: if depth.is_some() { DepthSource::Dataset } else { DepthSource::None },
-        depth,
-        intrinsics: k,
-        world_from_cam: pose,
-        metric: true,
-        has_depth: true,
-        source: img_path,
-    })
+    }
+    Ok(())
 }
 
 /// A depth frame as stored: file, width, height, metres (row-major).
