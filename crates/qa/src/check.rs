@@ -9,6 +9,10 @@
 //!   [`Thresholds::edge_ratio`]); the other view's depth there is the bilinear interpolation
 //!   of the four corners' **inverse** depths (exact on planes), and the relative error is
 //!   `|z - d| / d`. A tested point is *consistent* when that error is `<= rel_tol`.
+//! * **sparse depth** (a view whose [`crate::GridView::dense_fraction`] is below
+//!   [`crate::Thresholds::min_dense_fraction`], e.g. lidar): points are tested against the
+//!   grid point of the cell they land in (the trainer's test) instead of the interpolation,
+//!   and the pair's recorded pair-table overlaps are not compared (`docs/QA.md`).
 //! * **overlap** a->b = consistent / valid points of a (and b->a), the pair-table quantity;
 //!   **in-grid fraction** = tested / valid points (the covisibility, ignoring depth).
 //! * **depth-consistency ratio** = consistent / tested over both directions; **median relative
@@ -276,7 +280,34 @@ fn interp_depth(view: &GridView, u: f64, v: f64, edge_ratio: f64) -> Option<f64>
     (w > 0.0).then(|| 1.0 / w)
 }
 
-fn direction(src: &GridView, dst: &GridView, pose: &Cam2FromCam1, cfg: &QaConfig) -> Direction {
+/// Depth of `view`'s grid cell holding pixel (u, v), the trainer's lookup
+/// (`geloc_train::correspondences`: cell `(floor(v + 0.5) / 8, floor(u + 0.5) / 8)`); `None`
+/// outside the image or at an invalid cell.
+fn cell_depth(view: &GridView, u: f64, v: f64) -> Option<f64> {
+    let (pu, pv) = ((u + 0.5).floor(), (v + 0.5).floor());
+    if !(pu >= 0.0 && pv >= 0.0 && pu < view.width as f64 && pv < view.height as f64) {
+        return None;
+    }
+    let (r, c) = (
+        ((pv as usize) / 8).min(view.rows.checked_sub(1)?),
+        ((pu as usize) / 8).min(view.cols.checked_sub(1)?),
+    );
+    let i = r * view.cols + c;
+    let z = view.points.get(i)?[2];
+    (*view.valid.get(i)? && z > 0.0).then_some(z)
+}
+
+/// One direction's depth test; `sparse_dst`: the destination's depth is sparse (see
+/// [`crate::Thresholds::min_dense_fraction`]), so points are tested against the grid point of
+/// the cell they land in (the trainer's test) instead of an interpolation of four valid
+/// corners, which sparse depth almost never has.
+fn direction(
+    src: &GridView,
+    dst: &GridView,
+    pose: &Cam2FromCam1,
+    cfg: &QaConfig,
+    sparse_dst: bool,
+) -> Direction {
     let t = &cfg.thresholds;
     let mut d = Direction::default();
     for (p, &ok) in src.points.iter().zip(&src.valid) {
@@ -286,7 +317,12 @@ fn direction(src: &GridView, dst: &GridView, pose: &Cam2FromCam1, cfg: &QaConfig
         d.valid += 1;
         let q = pose.apply(&Point3::new(p[0], p[1], p[2]));
         let Some(px) = dst.k.project(&q) else { continue };
-        let Some(depth) = interp_depth(dst, px.x, px.y, t.edge_ratio) else { continue };
+        let depth = if sparse_dst {
+            cell_depth(dst, px.x, px.y)
+        } else {
+            interp_depth(dst, px.x, px.y, t.edge_ratio)
+        };
+        let Some(depth) = depth else { continue };
         d.tested += 1;
         let e = (q.z - depth).abs() / depth;
         if e <= t.rel_tol {
@@ -361,8 +397,10 @@ pub fn check_pair(
     if depth_out_of_range(a, med_a, cfg) || depth_out_of_range(b, med_b, cfg) {
         set(Flag::DepthRange);
     }
-    let ab = direction(a, b, &pose, cfg);
-    let ba = direction(b, a, &inv, cfg);
+    let (dense_a, dense_b) =
+        (a.dense_fraction() >= t.min_dense_fraction, b.dense_fraction() >= t.min_dense_fraction);
+    let ab = direction(a, b, &pose, cfg, !dense_b);
+    let ba = direction(b, a, &inv, cfg, !dense_a);
     out.overlap_ab = ratio(ab.consistent, ab.valid);
     out.overlap_ba = ratio(ba.consistent, ba.valid);
     out.in_grid_ab = ratio(ab.tested, ab.valid);
@@ -414,7 +452,16 @@ pub fn check_pair(
     )?;
     out.corr_overlap_ab = ratio(corr.num_depth_ok(), ab.valid);
     out.corr_overlap_ba = ratio(corr_ba.num_depth_ok(), ba.valid);
-    if let Some(e) = table.filter(|e| e.overlap_ab.is_finite() && e.overlap_ba.is_finite()) {
+    // Sparse depth (lidar): the miner's full-resolution test and the trainer's grid test
+    // sample it at different pixels, so their overlaps are not comparable; not compared, and
+    // the recorded values are not reported as compared (NaN).
+    let dense = dense_a && dense_b;
+    if !dense {
+        out.table_overlap_ab = f64::NAN;
+        out.table_overlap_ba = f64::NAN;
+    }
+    if let Some(e) = table.filter(|e| dense && e.overlap_ab.is_finite() && e.overlap_ba.is_finite())
+    {
         // NaN recorded overlaps (imported pairs, not computed) are not compared.
         let d1 = (e.overlap_ab - out.corr_overlap_ab).abs();
         let d2 = (e.overlap_ba - out.corr_overlap_ba).abs();

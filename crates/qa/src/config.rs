@@ -64,6 +64,12 @@ pub struct Thresholds {
     /// Recorded overlaps are compared only when both delivered views show at least this
     /// fraction of their stored image (a bucket crop changes the overlaps). Default 0.95.
     pub min_table_coverage: f64,
+    /// Recorded overlaps are compared only when both views' depth is dense on the stride-8
+    /// grid: at least this fraction of their valid grid points have all their grid neighbours
+    /// valid ([`crate::GridView::dense_fraction`]). Sparse depth (lidar) is not: the miner
+    /// tests against the full-resolution depth and the trainer against the grid, which sample
+    /// a sparse depth at different pixels. Default 0.5.
+    pub min_dense_fraction: f64,
 }
 
 impl Default for Thresholds {
@@ -86,6 +92,7 @@ impl Default for Thresholds {
             max_principal_offset: 0.25,
             max_table_overlap_diff: 0.1,
             min_table_coverage: 0.95,
+            min_dense_fraction: 0.5,
         }
     }
 }
@@ -201,7 +208,7 @@ impl QaConfig {
         let t = &self.thresholds;
         let p = &self.perturbation;
         let g = &self.gates;
-        let checks: [(&str, f64, f64, f64); 24] = [
+        let checks: [(&str, f64, f64, f64); 25] = [
             ("thresholds.rel_tol", t.rel_tol, 0.0, 1.0),
             ("thresholds.edge_ratio", t.edge_ratio, 1.0, f64::MAX),
             ("thresholds.min_overlap", t.min_overlap, 0.0, 1.0),
@@ -217,6 +224,7 @@ impl QaConfig {
             ("thresholds.max_principal_offset", t.max_principal_offset, 0.0, 0.5),
             ("thresholds.max_table_overlap_diff", t.max_table_overlap_diff, 0.0, 1.0),
             ("thresholds.min_table_coverage", t.min_table_coverage, 0.0, 1.0),
+            ("thresholds.min_dense_fraction", t.min_dense_fraction, 0.0, 1.0),
             ("perturbation.pixel_noise", p.pixel_noise, 0.0, 1e4),
             ("perturbation.outlier_fraction", p.outlier_fraction, 0.0, 0.95),
             ("perturbation.prior_rot_deg", p.prior_rot_deg, 0.0, 180.0),

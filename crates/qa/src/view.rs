@@ -128,6 +128,36 @@ impl GridView {
         self.valid.iter().filter(|&&v| v).count()
     }
 
+    /// Fraction of the valid grid points whose grid neighbours (up, down, left, right, those
+    /// inside the grid) are all valid: near 1 for dense depth (also with large invalid regions
+    /// such as sky, whose border is a small part), near 0 for sparse depth such as lidar
+    /// points, where valid points are isolated. 0 without valid points.
+    pub fn dense_fraction(&self) -> f64 {
+        let (rows, cols) = (self.rows, self.cols);
+        let ok = |r: usize, c: usize| self.valid.get(r * cols + c).copied().unwrap_or(false);
+        let (mut valid, mut dense) = (0usize, 0usize);
+        for r in 0..rows {
+            for c in 0..cols {
+                if !ok(r, c) {
+                    continue;
+                }
+                valid += 1;
+                let up = r == 0 || ok(r - 1, c);
+                let down = r + 1 == rows || ok(r + 1, c);
+                let left = c == 0 || ok(r, c - 1);
+                let right = c + 1 == cols || ok(r, c + 1);
+                if up && down && left && right {
+                    dense += 1;
+                }
+            }
+        }
+        if valid == 0 {
+            0.0
+        } else {
+            dense as f64 / valid as f64
+        }
+    }
+
     /// Median z-depth of the valid grid points (NaN when there are none).
     pub fn median_depth(&self) -> f64 {
         let z: Vec<f64> =
