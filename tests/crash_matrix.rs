@@ -117,8 +117,10 @@ impl Trigger {
 }
 
 /// Start `geloc args`, kill it with SIGKILL when `trigger` is reached; panics if the child
-/// exits first, except at a timed point (`AfterMs`), where a completed run is accepted. Returns the names of the files present right after the kill.
-fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> Vec<String> {
+/// exits first, except at a timed point (`AfterMs`), where a completed run is accepted.
+/// Returns the names of the files present right after the kill (or the completion) and
+/// whether the child was killed.
+fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> (Vec<String>, bool) {
     let start = SystemTime::now();
     let mut child =
         Command::new(BIN).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
@@ -146,7 +148,7 @@ fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> Vec<String> {
                 println!("geloc {args:?} completed ({st}) before {trigger:?}: not killed");
                 let mut names = tree_names(out);
                 names.sort();
-                return names;
+                return (names, false);
             }
             panic!("geloc {args:?} finished ({st}) before {trigger:?} was observed");
         }
@@ -159,7 +161,7 @@ fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> Vec<String> {
     assert_eq!(st.signal(), Some(9), "geloc {args:?} at {trigger:?}: {st} (completed?)");
     let mut names = tree_names(out);
     names.sort();
-    names
+    (names, true)
 }
 
 /// After a kill: every file is either refused by its reader (temporaries, an uncommitted
@@ -325,10 +327,12 @@ fn matrix(
     at: &[Trigger],
 ) {
     let args = refs(args);
+    let mut kills = 0;
     for (i, &t) in at.iter().enumerate() {
         // Each point starts from the state the previous point left behind (kills pile up),
         // except the first, which starts from an empty directory.
-        let names = kill_at(&args, out, t);
+        let (names, killed) = kill_at(&args, out, t);
+        kills += usize::from(killed);
         let what = check_after_kill(out, want, &names);
         println!("{stage} kill {i} at {t:?}: {} files; {what}", names.len());
     }
@@ -341,7 +345,13 @@ fn matrix(
         diff.is_empty(),
         "{stage}: resumed output differs from the uninterrupted run: {diff:?}"
     );
-    println!("{stage}: resumed after {} kills, {} files byte-identical", at.len(), got.len());
+    println!(
+        "{stage}: resumed after {kills} kills ({} points, {} completed before their timed \
+         kill), {} files byte-identical",
+        at.len(),
+        at.len() - kills,
+        got.len()
+    );
 }
 
 #[test]
