@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
 # Python-package benchmark (issue 9), on the synthetic 512x384 data of scripts/bench_reader.sh:
 #   1. pairs per second per process delivered to Python (two images, both point grids, poses,
-#      correspondences): geloc.Reader.read_pairs batches and PairDataset + collate (DUSt3R
-#      view dicts, float images), one rayon thread, vs the Rust batch reader on one thread
-#      (target >= 0.9x) and vs the DUSt3R-style per-pair Python loader (target >= 10x);
+#      correspondences), one rayon thread: Reader.read_pairs, Reader.read_view_batch, and
+#      PairDataset.__getitems__ + collate (DUSt3R view dicts, float32 images: what a torch
+#      DataLoader with a batch sampler runs) and per-item PairDataset[i] + collate, vs the
+#      Rust batch reader run in the same process by the same build into one reused buffer
+#      (target >= 0.9x; rounds interleaved, medians, per CPU second and per wall second) and
+#      vs the DUSt3R-style per-pair Python loader (target >= 10x, per CPU second); the
+#      separate bench_reader example's rates are printed too;
 #   2. resident memory growth of DataLoader-like worker processes (fork) over an epoch
 #      (target < 50 MB);
 #   3. weighted RANSAC: a batch of 64 problems from Python vs a loop of 64 single calls vs
@@ -11,7 +15,10 @@
 # Usage: scripts/bench_python.sh [scenes] [frames] [batch] [rounds]
 # Env: BENCH_DIR (default: a temp dir), BENCH_VENV (PIL venv of bench_reader.sh),
 #      POSELIB_VENV (default ~/.cache/geloc/venv-bench, created with poselib if needed),
-#      CARGO_TARGET_DIR as usual. Builds the geloc package in release into ~/.cache/geloc/venv.
+#      GELOC_VENV (default ~/.cache/geloc/venv): a release wheel of geloc is built and
+#      installed into it (not editable: the benchmark is immune to later builds in the
+#      tree); GELOC_BENCH_NO_INSTALL=1 uses the geloc it already imports (e.g. an older
+#      build on PYTHONPATH, for before/after runs); CARGO_TARGET_DIR as usual.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SCENES=${1:-4}
@@ -21,7 +28,7 @@ ROUNDS=${4:-3}
 DIR=${BENCH_DIR:-$(mktemp -d)}
 VENV=${BENCH_VENV:-$HOME/.cache/geloc/venv-bench-reader}
 PLVENV=${POSELIB_VENV:-$HOME/.cache/geloc/venv-bench}
-GVENV="$HOME/.cache/geloc/venv"
+GVENV="${GELOC_VENV:-$HOME/.cache/geloc/venv}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 
 if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import numpy, PIL" 2>/dev/null; then
@@ -32,13 +39,25 @@ if [ ! -x "$PLVENV/bin/python" ] || ! "$PLVENV/bin/python" -c "import numpy, pos
     python3 -m venv "$PLVENV"
     "$PLVENV/bin/pip" install --quiet numpy poselib
 fi
-GELOC_PY_PROFILE=release bash scripts/py_env.sh
+if [ "${GELOC_BENCH_NO_INSTALL:-0}" != 1 ]; then
+    if [ ! -x "$GVENV/bin/python" ]; then
+        python3 -m venv "$GVENV"
+    fi
+    "$GVENV/bin/python" -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+    WHEELS="$CARGO_TARGET_DIR/wheels"
+    rm -f "$WHEELS"/geloc-*.whl
+    VIRTUAL_ENV="$GVENV" "$GVENV/bin/maturin" build --quiet --release -m crates/py/Cargo.toml \
+        -i "$GVENV/bin/python" -o "$WHEELS"
+    "$GVENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
+        --force-reinstall "$WHEELS"/geloc-*.whl
+fi
+echo "uptime before: $(uptime)" >&2
 
 cargo build --release -p geloc-train --example bench_reader
 BIN="$CARGO_TARGET_DIR/release/examples/bench_reader"
 RUST_JSON=$("$BIN" "$DIR" "$SCENES" "$FRAMES" "$BATCH" "$ROUNDS")
 ONE="OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 RAYON_NUM_THREADS=1"
-DUST_JSON=$(env $ONE "$VENV/bin/python" scripts/bench_reader/dust3r_loader.py "$DIR/dust3r" 1000000 1)
+DUST_JSON=$(env $ONE "$VENV/bin/python" scripts/bench_reader/dust3r_loader.py "$DIR/dust3r" 1000000 "$ROUNDS")
 
 # geloc from Python, one rayon thread (per process), on the shards bench_reader built.
 GELOC_JSON=$(env $ONE "$GVENV/bin/python" - "$DIR" "$BATCH" "$ROUNDS" <<'PY'
@@ -64,19 +83,9 @@ while pending:  # no view twice in a batch, as bench_reader (two decodes per pai
             rest.append(p)
     batches.append(b); pending = rest
 
-def rate(fn):
-    fn()  # warm-up
-    t, n = time.perf_counter(), 0
-    for _ in range(rounds):
-        n += fn()
-    return n / (time.perf_counter() - t)
-
-def read_batches():
-    n = 0
-    for b in batches:
-        out = reader.read_pairs(b, 384)
-        n += out["corr_depth_ok"].shape[0]
-    return n
+def median(v):
+    v = sorted(v)
+    return v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
 
 class Pairs:
     """The bench's pair list as the plan interface PairDataset uses."""
@@ -90,13 +99,49 @@ class Pairs:
 
 pair_index = {p: i for i, p in enumerate(ids)}
 ds = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys))
+npairs = sum(len(b) for b in batches)
 
-def dataset_batches():
-    n = 0
+# The paths, each one epoch over `batches`. `rust_in_process` is the Rust batch reader into
+# one reused PairBatch (geloc-train's bench_reader loop) run from this process by the same
+# build, the reference of the ratios; the others deliver numpy arrays to Python.
+paths = {}
+if hasattr(geloc._geloc, "_rust_read_pairs_loop"):
+    paths["rust_in_process"] = lambda: geloc._geloc._rust_read_pairs_loop(reader, batches, 384)
+def read_pairs():
     for b in batches:
-        v1, v2 = geloc.collate([ds[(pair_index[p], 384)] for p in b])
-        n += v1["img"].shape[0]
-    return n
+        reader.read_pairs(b, 384)
+paths["py_read_pairs"] = read_pairs
+if hasattr(reader, "read_view_batch"):
+    def read_view_batch():
+        for b in batches:
+            reader.read_view_batch(b, 384)
+    paths["py_read_view_batch"] = read_view_batch
+if hasattr(ds, "__getitems__"):
+    def getitems_collate():  # what a torch DataLoader with a batch sampler runs
+        for b in batches:
+            geloc.collate(ds.__getitems__([(pair_index[p], 384) for p in b]))
+    paths["py_dataset_getitems_collate"] = getitems_collate
+def items_collate():  # per-item __getitem__ + collate (DataLoader without __getitems__)
+    for b in batches:
+        geloc.collate([ds[(pair_index[p], 384)] for p in b])
+paths["py_dataset_items_collate"] = items_collate
+
+for f in paths.values():
+    f()  # warm-up (page cache, buffer pool)
+wall = {k: [] for k in paths}
+cpu = {k: [] for k in paths}
+for _ in range(rounds):  # interleaved: every path sees the same load drift
+    for k, f in paths.items():
+        t, c = time.perf_counter(), time.process_time()
+        f()
+        wall[k].append(npairs / (time.perf_counter() - t))
+        cpu[k].append(npairs / max(time.process_time() - c, 1e-9))
+out = {"py_pairs_per_epoch": npairs, "py_rounds": rounds,
+       "py_rates_pairs_per_s_wall": {k: [round(x, 1) for x in v] for k, v in wall.items()},
+       "py_rates_pairs_per_cpu_s": {k: [round(x, 1) for x in v] for k, v in cpu.items()},
+       "py_median_pairs_per_s_wall": {k: round(median(v), 1) for k, v in wall.items()},
+       "py_median_pairs_per_cpu_s": {k: round(median(v), 1) for k, v in cpu.items()},
+       "py_loadavg_end": " ".join(open("/proc/loadavg").read().split()[:3])}
 
 def rss_mb():
     for line in open("/proc/self/status"):
@@ -110,16 +155,15 @@ def worker(args):
     first, ends = None, []
     for e in range(epochs):
         for j, b in enumerate(mine):
-            geloc.collate([local[(pair_index[p], 384)] for p in b])
+            if hasattr(local, "__getitems__"):  # the DataLoader path
+                geloc.collate(local.__getitems__([(pair_index[p], 384) for p in b]))
+            else:
+                geloc.collate([local[(pair_index[p], 384)] for p in b])
             if first is None:
                 first = rss_mb()
         ends.append(rss_mb())
     return first, ends
 
-out = {
-    "py_reader_batches_pairs_per_s_1thread": round(rate(read_batches), 1),
-    "py_dataset_collate_pairs_per_s_1thread": round(rate(dataset_batches), 1),
-}
 _ = ds[(0, 384)]  # the parent has opened its maps, as a trainer would
 with mp.get_context("fork").Pool(2) as pool:
     res = pool.map(worker, [(w, 2, rounds) for w in range(2)])
@@ -220,25 +264,42 @@ print(json.dumps(out))
 PY
 )
 
+echo "uptime after: $(uptime)" >&2
 "$GVENV/bin/python" - "$RUST_JSON" "$DUST_JSON" "$GELOC_JSON" "$GELOC_ALL_JSON" "$PL_JSON" "$RUST_JSON2" <<'PY'
 import json, sys
 r, d, g, ga, pl, r2 = (json.loads(a) for a in sys.argv[1:7])
 out = {**r, **d, **g, **ga, **pl}
-runs = [r["reader_pairs_per_s_1thread"], r2["reader_pairs_per_s_1thread"]]
-out["rust_reader_runs_pairs_per_s_1thread"] = runs
-rust = sum(runs) / 2
-dust = d["python_pairs_per_s_1core"]
+out["bench_reader_runs_pairs_per_s_1thread"] = [r["reader_pairs_per_s_1thread"], r2["reader_pairs_per_s_1thread"]]
+if "reader_pairs_per_cpu_s_1thread" in r:
+    out["bench_reader_runs_pairs_per_cpu_s_1thread"] = [r["reader_pairs_per_cpu_s_1thread"], r2["reader_pairs_per_cpu_s_1thread"]]
 print(json.dumps(out, indent=2))
-rows = [
-    (f"Rust batch reader (1 thread; mean of {runs[0]:.1f} before, {runs[1]:.1f} after)", rust, "", ""),
-    ("geloc.Reader.read_pairs from Python (1 thread)", g["py_reader_batches_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
-    ("geloc.PairDataset + collate (DUSt3R dicts, 1 thread)", g["py_dataset_collate_pairs_per_s_1thread"], ">= 0.9", ">= 10"),
-    ("DUSt3R-style Python loader (PIL + numpy, 1 core)", dust, "", ""),
-]
-print("\n| path (512x384 pairs) | pairs/s/process | / Rust reader | target | / DUSt3R loader | target |")
+cpu, wall = g["py_median_pairs_per_cpu_s"], g["py_median_pairs_per_s_wall"]
+dust = d.get("python_pairs_per_cpu_s_1core")
+dust_wall = d["python_pairs_per_s_1core"]
+ref = "rust_in_process" if "rust_in_process" in cpu else None
+names = {
+    "rust_in_process": "Rust batch reader, in process (reused PairBatch; reference)",
+    "py_read_pairs": "geloc.Reader.read_pairs",
+    "py_read_view_batch": "geloc.Reader.read_view_batch (DUSt3R dtypes)",
+    "py_dataset_getitems_collate": "PairDataset.__getitems__ + collate (DataLoader path)",
+    "py_dataset_items_collate": "PairDataset[i] per item + collate",
+}
+print(f"\n{g['py_rounds']} interleaved rounds of {g['py_pairs_per_epoch']} pairs, medians; "
+      f"load average at the end {g['py_loadavg_end']}")
+print("\n| path (512x384 pairs, 1 thread) | pairs/CPU-s | / Rust (CPU) | pairs/s wall | / Rust (wall) | / DUSt3R loader (CPU) |")
 print("|---|---|---|---|---|---|")
-for name, v, t1, t2 in rows:
-    print(f"| {name} | {v:.1f} | {v / rust:.2f}x | {t1} | {v / dust:.1f}x | {t2} |")
+for k, name in names.items():
+    if k not in cpu:
+        continue
+    rc = f"{cpu[k] / cpu[ref]:.2f}x" if ref else "-"
+    rw = f"{wall[k] / wall[ref]:.2f}x" if ref else "-"
+    dd = f"{cpu[k] / dust:.1f}x" if dust else "-"
+    print(f"| {name} | {cpu[k]:.1f} | {rc} | {wall[k]:.1f} | {rw} | {dd} |")
+print(f"| DUSt3R-style Python loader ({d.get('python_io', 'pil')}, 1 core) | {dust if dust else '-'} | | {dust_wall} | | 1.0x |")
+rr = out["bench_reader_runs_pairs_per_s_1thread"]
+rc = out.get("bench_reader_runs_pairs_per_cpu_s_1thread")
+print(f"\nbench_reader example (separate process, before / after): {rr[0]} / {rr[1]} pairs/s wall"
+      + (f", {rc[0]} / {rc[1]} pairs/CPU-s" if rc else ""))
 print(f"\nworker RSS growth over {g['worker_epochs']} epochs (2 fork workers): "
       f"max {g['worker_rss_growth_mb_max']} MB from the first batch (target < 50), "
       f"{g['worker_rss_growth_after_epoch1_mb_max']} MB after epoch 1; first batch "

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Creates (or reuses) the virtual environment the Python tests use, at ~/.cache/geloc/venv.
+# Creates (or reuses) the virtual environment the Python tests use, at ~/.cache/geloc/venv
+# (or $GELOC_VENV), and builds + installs the `geloc` package into it.
+# Env: GELOC_VENV (venv path), GELOC_PY_PROFILE (cargo profile, e.g. release), CARGO_TARGET_DIR.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv="$HOME/.cache/geloc/venv"
+venv="${GELOC_VENV:-$HOME/.cache/geloc/venv}"
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
 fi

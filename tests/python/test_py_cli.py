@@ -379,3 +379,55 @@ def test_weighted_ransac_from_python_equals_the_cli(tmp_path):
                 assert r.score == float(row["score"]) and r.stop == row["stop"]
             solved += row["status"] == "solved"
         assert solved == len(probs) - 1 and rows[-1]["status"] == "not_applicable_too_few"
+
+
+def same_views(fast, slow, what):
+    """Two view dicts hold the same keys (in order), types, dtypes, shapes and values."""
+    assert list(fast) == list(slow), (what, list(fast), list(slow))
+    for k, b in slow.items():
+        a = fast[k]
+        assert type(a) is type(b), (what, k, type(a), type(b))
+        if isinstance(b, (str, int, bool, list)):
+            assert a == b, (what, k, a, b)
+        else:
+            eq(a, b, f"{what} {k}")
+
+
+def test_batched_items_equal_per_item_reads(cli_set):
+    """`PairDataset.__getitems__` (one native batch read, items as views) equals
+    `[ds[i] for i in batch]` for every batch of two epochs of the CLI-built set (landscape,
+    portrait and no-depth views), and `collate` of it equals `collate` of the per-item list
+    (or both raise, for batches whose items cannot be stacked)."""
+    _, manifest, pairs, _ = cli_set
+    tables = sorted(str(t) for t in pairs.glob("*.parquet"))
+    # The three-dataset mixture (batches mix orientations and depth) and co3d alone
+    # (landscape views with depth: every batch stacks).
+    co3d = MIX.split("[[dataset]]")[0] + '[[dataset]]\nname = "co3d"\nsplit = "all"\nn = 20\n'
+    plans = [py_plan(cli_set), geloc.Plan.from_toml_str(co3d, tables, BATCH)]
+    kinds = {"stacked": 0, "unstackable": 0}
+    for plan, epoch in ((p, e) for p in plans for e in (0, 1)):
+        ds = geloc.PairDataset(geloc.Shards(str(manifest)), plan)
+        sampler = geloc.BatchSampler(plan)
+        sampler.set_epoch(epoch)
+        for step, batch in enumerate(sampler):
+            fast = ds.__getitems__(batch)
+            slow = [ds[i] for i in batch]
+            assert len(fast) == len(slow) == len(batch)
+            for j, ((f1, f2), (s1, s2)) in enumerate(zip(fast, slow)):
+                same_views(f1, s1, f"epoch {epoch} step {step} item {j} view1")
+                same_views(f2, s2, f"epoch {epoch} step {step} item {j} view2")
+            try:
+                want = geloc.collate(slow)
+            except (ValueError, KeyError) as e:
+                with pytest.raises(type(e)):
+                    geloc.collate(fast)
+                kinds["unstackable"] += 1
+                continue
+            got = geloc.collate(fast)
+            for n in (0, 1):
+                same_views(got[n], want[n], f"epoch {epoch} step {step} batch view{n + 1}")
+                for k, v in got[n].items():
+                    if isinstance(v, np.ndarray):
+                        assert v.flags.c_contiguous, k
+            kinds["stacked"] += 1
+    assert kinds["stacked"] > 0, kinds

@@ -7,6 +7,8 @@ import os
 import pathlib
 import pickle
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -240,3 +242,128 @@ def test_resume_mid_epoch_in_a_new_process_delivers_the_rest_exactly():
         with ctx.Pool(1) as pool:
             rest = pool.map(_resume_worker, [(ds, state)])[0]
         assert rest == whole[len(done):]
+
+
+def _same(a, b, what):
+    assert list(a) == list(b), what
+    for k in b:
+        assert type(a[k]) is type(b[k]), (what, k)
+        if isinstance(b[k], np.ndarray):
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, (what, k)
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"{what} {k}")
+        else:
+            assert a[k] == b[k], (what, k)
+
+
+def test_getitems_equals_getitem_and_collates_without_copy():
+    ds = dataset()
+    sampler = geloc.BatchSampler(ds.plan)
+    for batch in list(sampler)[:3]:
+        fast = ds.__getitems__(batch)
+        slow = [ds[i] for i in batch]
+        for j, (f, s) in enumerate(zip(fast, slow)):
+            _same(f[0], s[0], f"item {j} view1")
+            _same(f[1], s[1], f"item {j} view2")
+        got, want = geloc.collate(fast), geloc.collate(slow)
+        for n in (0, 1):
+            _same(got[n], want[n], f"batch view{n + 1}")
+            assert got[n]["img"].flags.c_contiguous
+        # The batch arrays are the ones the items view: no copy.
+        assert np.shares_memory(got[0]["img"], fast[3][0]["img"])
+        assert np.shares_memory(got[1]["pts3d"], fast[0][1]["pts3d"])
+        # Each view has its own cam2_from_cam1 array, as separately built items.
+        assert not np.shares_memory(got[0]["cam2_from_cam1"], got[1]["cam2_from_cam1"])
+        # A changed list (or dict) is stacked into new arrays, never the stale batch.
+        fast[0] = slow[0]
+        again = geloc.collate(fast)
+        _same(again[0], want[0], "changed list")
+        assert not np.shares_memory(again[0]["img"], got[0]["img"])
+        items = ds.__getitems__(batch)
+        items[1][0]["img"] = np.zeros_like(items[1][0]["img"])
+        assert (geloc.collate(items)[0]["img"][1] == 0).all()
+
+
+def test_getitems_mixed_buckets_fall_back():
+    ds = dataset()
+    items = [(0, 384), (1, 256)]
+    fast = ds.__getitems__(items)
+    for f, s in zip(fast, [ds[i] for i in items]):
+        _same(f[0], s[0], "view1")
+        _same(f[1], s[1], "view2")
+
+
+def test_recycled_buffers_are_overwritten_and_never_reused_while_alive():
+    """A returned array keeps its contents while alive; once freed, its buffer is reused
+    (pool hit) and every element of the new result is rewritten: junk written into freed
+    arrays never shows up in later reads."""
+    manifest, _, _ = synthetic_set()
+    reader = geloc.Reader(manifest)
+    n = len(reader)
+    a_pairs = [(i, i + 1) for i in range(0, n - 1, 2)][:8]
+    b_pairs = [(i + 1, i) for i in range(0, n - 1, 2)][:8]
+    short = 384
+    geloc.clear_buffer_pool()
+    a = reader.read_pairs(a_pairs, short)
+    keep = {k: v.copy() for k, v in a.items()}
+    va = reader.read_view_batch(a_pairs, short)
+    keep_v = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in va.items()}
+    for _ in range(2):  # other reads while a and va are alive
+        reader.read_pairs(b_pairs, short)
+        reader.read_view_batch(b_pairs, short)
+    for k, v in keep.items():
+        np.testing.assert_array_equal(a[k], v, err_msg=k)
+    for k, v in keep_v.items():
+        if isinstance(v, np.ndarray):
+            np.testing.assert_array_equal(va[k], v, err_msg=k)
+    # Junk into the buffers, free them, read b: the pool hands them out again.
+    for d in (a, va):
+        for v in d.values():
+            if isinstance(v, np.ndarray) and v.nbytes >= 256 * 1024:
+                v.view(np.uint8)[:] = 0x7F
+    del a, va
+    free = geloc.buffer_pool_stats()
+    assert free["free_buffers"] >= 1 and free["cap_bytes"] > 0, free
+    hits = free["hits"]
+    b = reader.read_pairs(b_pairs, short)
+    vb = reader.read_view_batch(b_pairs, short)
+    assert geloc.buffer_pool_stats()["hits"] > hits
+    for j, (i1, i2) in enumerate(b_pairs):
+        p = reader.pair(i1, i2, short)
+        for s in (1, 2):
+            np.testing.assert_array_equal(b[f"rgb{s}"][j].reshape(p[f"rgb{s}"].shape), p[f"rgb{s}"])
+            np.testing.assert_array_equal(b[f"points{s}"][j], p[f"points{s}"].reshape(-1, 3))
+            img = np.round((vb[f"img{s}"][j].reshape(3, short, 512).transpose(1, 2, 0) + 1) * 127.5)
+            np.testing.assert_array_equal(img.astype(np.uint8), p[f"rgb{s}"])
+            np.testing.assert_array_equal(vb[f"pts3d{s}"][j], p[f"points{s}"].reshape(-1, 3))
+        ok = p["corr_depth_ok"].astype(bool)
+        np.testing.assert_array_equal(b["corr_pixels"][j][ok], p["corr_pixels"][ok])
+        np.testing.assert_array_equal(vb["corr_pixels"][j][ok], p["corr_pixels"][ok])
+    geloc.clear_buffer_pool()
+    assert geloc.buffer_pool_stats()["free_buffers"] == 0
+
+
+def _pool_in_child(q):
+    q.put(geloc.buffer_pool_stats())
+
+
+def test_buffer_pool_starts_empty_after_fork_and_can_be_disabled():
+    manifest, _, _ = synthetic_set()
+    reader = geloc.Reader(manifest)
+    r = reader.read_pairs([(0, 1), (2, 3)], 384)
+    del r
+    assert geloc.buffer_pool_stats()["free_buffers"] >= 1
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_pool_in_child, args=(q,))
+    p.start()
+    child = q.get(timeout=60)
+    p.join(60)
+    assert child["free_buffers"] == 0 and child["hits"] == 0, child
+    # GELOC_POOL_MB=0: nothing is kept (read once per process: a fresh interpreter).
+    code = (
+        "import geloc, sys; r = geloc.Reader(sys.argv[1]); "
+        "[r.read_pairs([(0, 1), (2, 3)], 384) for _ in range(3)]; "
+        "s = geloc.buffer_pool_stats(); assert s['cap_bytes'] == 0 and s['free_buffers'] == 0, s"
+    )
+    env = dict(os.environ, GELOC_POOL_MB="0")
+    subprocess.run([sys.executable, "-c", code, manifest], env=env, check=True)

@@ -90,6 +90,14 @@ def test_batch_read_and_decode_release_the_gil():
         assert inside >= MIN_TICKS, (short, inside, calls, spent)
 
 
+def test_view_batch_read_releases_the_gil():
+    manifest, _, _ = synthetic_set()
+    reader = geloc.Reader(manifest)
+    plan_pairs = [(i, i + 1) for i in range(len(reader) - 1)]
+    inside, calls, spent = ticks_during(lambda: reader.read_view_batch(plan_pairs, 288))
+    assert inside >= MIN_TICKS, (inside, calls, spent)
+
+
 def test_single_pair_read_releases_the_gil():
     manifest, _, _ = synthetic_set()
     reader = geloc.Reader(manifest)

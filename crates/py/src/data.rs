@@ -18,6 +18,7 @@ use pyo3::types::PyDict;
 
 use crate::arrays::rows16;
 use crate::geloc_err;
+use crate::pool;
 
 /// The geloc exception class of a reader error.
 pub fn train_err(py: Python<'_>, e: TrainError) -> PyErr {
@@ -35,6 +36,13 @@ pub fn train_err(py: Python<'_>, e: TrainError) -> PyErr {
 #[pyclass(frozen, module = "geloc")]
 pub struct Reader {
     set: TrainSet,
+}
+
+impl Reader {
+    /// The training-shard set.
+    pub fn set(&self) -> &TrainSet {
+        &self.set
+    }
 }
 
 fn arr<'py, T: numpy::Element>(
@@ -132,27 +140,49 @@ impl Reader {
         rel_tol: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let cfg = DepthTestConfig { rel_tol };
-        let mut b = PairBatch::new(short, pairs.len()).map_err(|e| train_err(py, e))?;
-        py.allow_threads(|| self.set.read_pairs(&pairs, &cfg, &mut b))
-            .map_err(|e| train_err(py, e))?;
         let n = pairs.len();
         let (px, g) = (512 * short, 64 * (short / 8));
+        let mut b = PairBatch::new(short, n).map_err(|e| train_err(py, e))?;
+        // The large outputs in recycled buffers (crate::pool); the reader overwrites them.
+        b.rgb1 = pool::take(py, n * px * 3);
+        b.rgb2 = pool::take(py, n * px * 3);
+        b.points1 = pool::take(py, n * g * 3);
+        b.points2 = pool::take(py, n * g * 3);
+        b.corr_pixels = pool::take(py, n * g * 2);
+        py.allow_threads(|| self.set.read_pairs(&pairs, &cfg, &mut b))
+            .map_err(|e| train_err(py, e))?;
         let d = PyDict::new(py);
-        d.set_item("rgb1", arr(py, b.rgb1, &[n, px * 3])?)?;
-        d.set_item("rgb2", arr(py, b.rgb2, &[n, px * 3])?)?;
+        d.set_item("rgb1", pool::array(py, b.rgb1, &[n, px * 3])?)?;
+        d.set_item("rgb2", pool::array(py, b.rgb2, &[n, px * 3])?)?;
         d.set_item("size1", arr(py, b.size1, &[n, 2])?)?;
         d.set_item("size2", arr(py, b.size2, &[n, 2])?)?;
-        d.set_item("points1", arr(py, b.points1, &[n, g, 3])?)?;
-        d.set_item("points2", arr(py, b.points2, &[n, g, 3])?)?;
+        d.set_item("points1", pool::array(py, b.points1, &[n, g, 3])?)?;
+        d.set_item("points2", pool::array(py, b.points2, &[n, g, 3])?)?;
         d.set_item("valid1", arr(py, b.valid1, &[n, g])?)?;
         d.set_item("valid2", arr(py, b.valid2, &[n, g])?)?;
         d.set_item("k1", arr(py, b.k1, &[n, 4])?)?;
         d.set_item("k2", arr(py, b.k2, &[n, 4])?)?;
         d.set_item("cam2_from_cam1", arr(py, b.cam2_from_cam1, &[n, 4, 4])?)?;
-        d.set_item("corr_pixels", arr(py, b.corr_pixels, &[n, g, 2])?)?;
+        d.set_item("corr_pixels", pool::array(py, b.corr_pixels, &[n, g, 2])?)?;
         d.set_item("corr_depth_ok", arr(py, b.corr_depth_ok, &[n, g])?)?;
         d.set_item("ids", arr(py, b.ids, &[n, 2])?)?;
         Ok(d)
+    }
+
+    /// Batched read of `pairs` [(id1, id2), ...] at short side `short` in the dtypes of the
+    /// DUSt3R view dicts, batch axis first (keys in the `.pyi` stub): what
+    /// `PairDataset.__getitems__` slices its items from. The GIL is released while reading;
+    /// every returned array is fresh (large ones in recycled memory, see
+    /// `buffer_pool_stats`) and never written again by geloc.
+    #[pyo3(signature = (pairs, short, rel_tol=0.05))]
+    fn read_view_batch<'py>(
+        &self,
+        py: Python<'py>,
+        pairs: Vec<(u64, u64)>,
+        short: usize,
+        rel_tol: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        crate::views::read_view_batch(self, py, pairs, short, rel_tol)
     }
 }
 

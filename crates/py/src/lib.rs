@@ -5,6 +5,11 @@
 //! * [`plan`]: `Plan` (mixture + pair tables) and per-epoch rank batches.
 //! * [`data`]: `Reader` (a training-shard set) delivering pairs as numpy arrays, and
 //!   `write_synthetic_set` (real shards and a pair table from `geloc-synth` scenes).
+//! * [`views`]: `Reader.read_view_batch`, a batch in the dtypes of the DUSt3R view dicts
+//!   (what `PairDataset.__getitems__` slices), and the in-process Rust reference loop of the
+//!   benchmark.
+//! * [`pool`]: recycled output buffers (large arrays return their memory for reuse once
+//!   Python frees them).
 //!
 //! Every solve and read runs with the GIL released. Errors raise the `geloc.GelocError`
 //! hierarchy defined here.
@@ -15,6 +20,8 @@ pub mod arrays;
 pub mod data;
 pub mod geometry;
 pub mod plan;
+pub mod pool;
+pub mod views;
 
 /// A `geloc` exception (classes defined in `geloc/_errors.py`: `GelocError` and its
 /// subclasses `CorruptRecordError`, `ShardError`, `PlanError`, `SolverError`) carrying `msg`.
@@ -35,5 +42,7 @@ fn _geloc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     geometry::register(m)?;
     plan::register(m)?;
     data::register(m)?;
+    pool::register(m)?;
+    views::register(m)?;
     Ok(())
 }

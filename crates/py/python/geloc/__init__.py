@@ -7,6 +7,8 @@
   `PlanError`, `SolverError` (also `ValueError`).
 
 Importing starts no threads: the rayon pool of batched solves starts on first use.
+Large returned arrays live in recycled memory (`buffer_pool_stats`, `clear_buffer_pool`):
+geloc never writes an array it has returned; its memory is reused once Python frees it.
 """
 
 from ._errors import (
@@ -21,6 +23,8 @@ from ._geloc import (
     Plan,
     PnpResult,
     Reader,
+    buffer_pool_stats,
+    clear_buffer_pool,
     correspondences_3d2d,
     problem_seed,
     weighted_ransac_pnp,
@@ -42,6 +46,8 @@ __all__ = [
     "ShardError",
     "Shards",
     "SolverError",
+    "buffer_pool_stats",
+    "clear_buffer_pool",
     "collate",
     "correspondences_3d2d",
     "problem_seed",

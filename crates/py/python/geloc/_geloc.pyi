@@ -70,6 +70,36 @@ class Reader:
     def shard_paths(self) -> list[str]: ...
     def locate(self, id: int) -> tuple[int, int] | None: ...
     def pair(self, id1: int, id2: int, short: int, rel_tol: float = 0.05) -> dict[str, Any]: ...
-    def read_pairs(self, pairs: list[tuple[int, int]], short: int, rel_tol: float = 0.05) -> dict[str, np.ndarray]: ...
+    def read_pairs(self, pairs: list[tuple[int, int]], short: int, rel_tol: float = 0.05) -> dict[str, np.ndarray]:
+        """The Rust batch reader's buffers, batch axis first: `rgb1`/`rgb2` (B, 512*short*3)
+        uint8, `size1`/`size2` (B, 2) uint32 (width, height), `points1`/`points2`
+        (B, G, 3) float32, `valid1`/`valid2` (B, G) uint8, `k1`/`k2` (B, 4) float64,
+        `cam2_from_cam1` (B, 4, 4) float64, `corr_pixels` (B, G, 2) float32,
+        `corr_depth_ok` (B, G) uint8, `ids` (B, 2) uint64; G = 64 * short / 8. Fresh arrays
+        (large ones in recycled memory, see `buffer_pool_stats`), never written again."""
+        ...
+    def read_view_batch(self, pairs: list[tuple[int, int]], short: int, rel_tol: float = 0.05) -> dict[str, Any]:
+        """A batch in the dtypes of the DUSt3R view dicts (what `PairDataset.__getitems__`
+        slices), batch axis first, per view j in (1, 2): `img{j}` (B, 3*512*short) float32
+        in [-1, 1] (item i is `img{j}[i].reshape(3, H, W)`), `true_shape{j}` (B, 2) int32
+        [H, W], `camera_intrinsics{j}` (B, 3, 3) float32, `camera_pose{j}` (B, 4, 4)
+        float32, `pts3d{j}` (B, G, 3) float32 (zeros without depth), `valid_mask{j}` (B, G)
+        bool, `is_metric_scale{j}` / `has_depth{j}` (B,) bool, `instance{j}` list[str];
+        and `cam2_from_cam1` (B, 4, 4) float32, `corr_pixels` (B, G, 2) float32,
+        `corr_valid` (B, G) bool, `overlap` (B,) float32, `has_corr` (B,) bool, `ids`
+        (B, 2) uint64. Fresh arrays, never written again by geloc."""
+        ...
+
+def buffer_pool_stats() -> dict[str, int]:
+    """This process's pool of recycled output buffers: `free_buffers`, `free_bytes`,
+    `cap_bytes` (GELOC_POOL_MB, default 512; 0 disables), `hits`, `misses`."""
+    ...
+def clear_buffer_pool() -> None:
+    """Free every pooled buffer of this process."""
+    ...
+def _rust_read_pairs_loop(reader: Reader, batches: list[list[tuple[int, int]]], short: int, rel_tol: float = 0.05) -> int:
+    """Benchmark reference: the Rust batch reader over `batches` into one reused buffer
+    (nothing converted or returned); the number of pairs read."""
+    ...
 
 def write_synthetic_set(out: _Path, scenes: int = 2, frames: int = 6, seed: int = 1, shard_bytes: int = 400000) -> tuple[str, str]: ...

@@ -5,6 +5,8 @@ set (memory maps) the first time it reads, and reopens it when it notices a new 
 DataLoader worker started by fork inherits the object but never the parent's maps). Objects
 pickle as (manifest, plan, options), so spawn / forkserver workers reopen in the worker.
 Items are built fresh from the maps; nothing is cached per item (no growth over an epoch).
+A batch (`PairDataset.__getitems__` + `collate`) is one native read into numpy arrays in the
+view dicts' dtypes, the items views of them: no per-item copies, conversions or stacking.
 
 Example::
 
@@ -13,6 +15,7 @@ Example::
     ds = geloc.PairDataset(shards, plan)
     sampler = geloc.BatchSampler(plan, rank=0, world=1)
     # torch.utils.data.DataLoader(ds, batch_sampler=sampler, collate_fn=geloc.collate)
+    view1, view2 = geloc.collate(ds.__getitems__(next(iter(sampler))))  # what it runs
 """
 
 from __future__ import annotations
@@ -111,6 +114,11 @@ class PairDataset:
     * extras: `is_metric_scale` bool; on view1 `corr_pixels` (H/8 * W/8, 2) float32 pixels
       in view 2 of view 1's grid, `corr_valid` bool (depth-tested), `overlap` float32 =
       depth-tested correspondences / valid view-1 points; on both `cam2_from_cam1` (4, 4).
+
+    A view without depth has `pts3d` (0, 0, 3) and `valid_mask` (0, 0), and view1 of such a
+    pair has no `corr_*` / `overlap` keys. `__getitems__` (used by a torch `DataLoader`
+    with a batch sampler) reads a whole batch in one native call; `collate` of its result
+    returns the batch arrays without copying.
     """
 
     def __init__(self, shards: Shards, plan: Any, rel_tol: float = 0.05) -> None:
@@ -121,7 +129,8 @@ class PairDataset:
     def __len__(self) -> int:
         return len(self.plan)
 
-    def __getitem__(self, item: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    def _resolve(self, item: Any) -> tuple[int, int, str, str, int, int]:
+        """(index, short, dataset, scene, id1, id2) of an item."""
         if isinstance(item, tuple):
             index, short = int(item[0]), int(item[1])
         else:
@@ -131,6 +140,10 @@ class PairDataset:
         dataset, scene, va, vb = self.plan.pair_keys(index)
         i1 = self.shards.find(view_key(dataset, scene, va))
         i2 = self.shards.find(view_key(dataset, scene, vb))
+        return index, short, dataset, scene, i1, i2
+
+    def __getitem__(self, item: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        index, short, dataset, scene, i1, i2 = self._resolve(item)
         p = self.shards.pair(i1, i2, short, self.rel_tol)
         views = []
         for j in (1, 2):
@@ -162,11 +175,146 @@ class PairDataset:
         return views[0], views[1]
 
 
+    def __getitems__(self, items: list[Any]) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+        """The items of one batch (what `torch.utils.data.DataLoader` calls with a batch
+        sampler): equal to `[self[i] for i in items]`, read by one batched native call
+        (`Reader.read_view_batch`, GIL released) and sliced from its batch arrays, so
+        `collate` of the returned list hands back those batch arrays without copying.
+
+        The item arrays are views of the batch arrays: the items of one call and the result
+        of `collate` on them share memory (nothing else does; geloc never writes them).
+        Items of different buckets fall back to `[self[i] for i in items]`.
+        """
+        rs = [self._resolve(it) for it in items]
+        if not rs or any(r[1] != rs[0][1] for r in rs):
+            return [self[it] for it in items]
+        short = rs[0][1]
+        b = self.shards.reader.read_view_batch([(r[4], r[5]) for r in rs], short, self.rel_tol)
+        return _batch_items(b, rs, short)
+
+
+class _BatchItems(list):  # type: ignore[type-arg]
+    """The items of `PairDataset.__getitems__` (a list of (view1, view2)), carrying the
+    collated batch they are views of; `collate` returns that batch if the list and its dicts
+    are still what `__getitems__` made."""
+
+    def __init__(self, items: list[Any], batch: list[dict[str, Any]] | None) -> None:
+        super().__init__(items)
+        self._batch = batch
+        self._snap = [(it, [dict(v) for v in it]) for it in items] if batch else []
+
+    def _intact(self) -> bool:
+        if self._batch is None or len(self) != len(self._snap):
+            return False
+        for it, (orig, dicts) in zip(self, self._snap):
+            if it is not orig or len(it) != len(dicts):
+                return False
+            for v, d in zip(it, dicts):
+                if len(v) != len(d) or any(v.get(k, d) is not x for k, x in d.items()):
+                    return False
+        return True
+
+
+def _batch_items(
+    b: dict[str, Any], rs: list[tuple[int, int, str, str, int, int]], short: int
+) -> _BatchItems:
+    """Per-item view dicts (views of the batch arrays of `Reader.read_view_batch`) and, when
+    every item has the same keys and shapes, the collated batch."""
+    n = len(rs)
+    px = 512 * short
+    idx = [r[0] for r in rs]
+    datasets = [r[2] for r in rs]
+    labels = [f"{r[2]}/{r[3]}" for r in rs]
+    empty_pts = np.empty((0, 0, 3), dtype=np.float32)
+    empty_valid = np.empty((0, 0), dtype=bool)
+    views: list[list[dict[str, Any]]] = [[], []]
+    shapes = [b["true_shape1"].tolist(), b["true_shape2"].tolist()]
+    depth = [b["has_depth1"].tolist(), b["has_depth2"].tolist()]
+    c21_2 = b["cam2_from_cam1"].copy()  # view 2's own array, as separate items would have
+    for j in (1, 2):
+        img = b[f"img{j}"]
+        pts, valid = b[f"pts3d{j}"], b[f"valid_mask{j}"]
+        ts, k, pose = b[f"true_shape{j}"], b[f"camera_intrinsics{j}"], b[f"camera_pose{j}"]
+        metric = b[f"is_metric_scale{j}"].tolist()
+        inst = b[f"instance{j}"]
+        c21 = b["cam2_from_cam1"] if j == 1 else c21_2
+        for i in range(n):
+            h, w = shapes[j - 1][i]
+            if depth[j - 1][i]:
+                p3, vm = pts[i].reshape(h // 8, w // 8, 3), valid[i].reshape(h // 8, w // 8)
+            else:
+                p3, vm = empty_pts, empty_valid
+            views[j - 1].append(
+                {
+                    "img": img[i].reshape(3, h, w),
+                    "true_shape": ts[i],
+                    "camera_intrinsics": k[i],
+                    "camera_pose": pose[i],
+                    "pts3d": p3,
+                    "valid_mask": vm,
+                    "dataset": datasets[i],
+                    "label": labels[i],
+                    "instance": inst[i],
+                    "idx": idx[i],
+                    "is_metric_scale": metric[i],
+                    "cam2_from_cam1": c21[i],
+                }
+            )
+    has_corr = b["has_corr"].tolist()
+    corr_pixels, corr_valid, overlap = b["corr_pixels"], b["corr_valid"], b["overlap"]
+    for i, v1 in enumerate(views[0]):
+        if has_corr[i]:
+            v1["corr_pixels"] = corr_pixels[i]
+            v1["corr_valid"] = corr_valid[i]
+            v1["overlap"] = overlap[i]
+    items = list(zip(views[0], views[1]))
+    batch = None
+    uniform = (
+        all(s == shapes[0][0] for s in shapes[0])
+        and all(s == shapes[1][0] for s in shapes[1])
+        and all(depth[0])
+        and all(depth[1])
+        and all(has_corr)
+    )
+    if uniform:
+        batch = []
+        for j in (1, 2):
+            h, w = shapes[j - 1][0]
+            d: dict[str, Any] = {
+                "img": b[f"img{j}"].reshape(n, 3, h, w),
+                "true_shape": b[f"true_shape{j}"],
+                "camera_intrinsics": b[f"camera_intrinsics{j}"],
+                "camera_pose": b[f"camera_pose{j}"],
+                "pts3d": b[f"pts3d{j}"].reshape(n, h // 8, w // 8, 3),
+                "valid_mask": b[f"valid_mask{j}"].reshape(n, h // 8, w // 8),
+                "dataset": datasets,
+                "label": labels,
+                "instance": b[f"instance{j}"],
+                "idx": np.array(idx, dtype=np.int64),
+                "is_metric_scale": b[f"is_metric_scale{j}"],
+                "cam2_from_cam1": b["cam2_from_cam1"] if j == 1 else c21_2,
+            }
+            if j == 1:
+                d["corr_pixels"] = corr_pixels
+                d["corr_valid"] = corr_valid
+                d["overlap"] = overlap
+            batch.append(d)
+    return _BatchItems(items, batch)
+
+
 def collate(items: list[tuple[dict[str, Any], ...]]) -> list[dict[str, Any]]:
     """Stack a list of (view1, view2) into [batch_view1, batch_view2]: one contiguous array
-    per numeric field (leading batch axis), lists for strings."""
+    per numeric field (leading batch axis), lists for strings.
+
+    The list returned by `PairDataset.__getitems__` (unchanged) is collated without copying:
+    the result holds the batch arrays its items are views of (new dicts and lists each call,
+    the same arrays). Anything else is stacked into new arrays.
+    """
     if not items:
         raise ValueError("collate: empty batch")
+    if isinstance(items, _BatchItems) and items._intact() and items._batch is not None:
+        return [{k: (list(v) if isinstance(v, list) else v) for k, v in d.items()}
+                for d in items._batch]
     out = []
     for j in range(len(items[0])):
         views = [it[j] for it in items]
