@@ -21,11 +21,17 @@ world_from_cam, ids and flags. Every bucket is a grid-aligned crop of that image
 aspect ratio does not match a bucket are cover-and-cropped (default) or, with
 --policy not-served:F, not served when more than fraction F of the covered area would be
 cropped. --partition i/N builds only the scenes with xxh3(dataset/scene) % N == i into its
-own --out (plus partition.json); `geloc merge build --out SHARDS PART...` (same
---shard-bytes) combines them byte-identically to a single build (docs/SCALE.md). A rerun
-after an interruption keeps the completed shards and continues.
+own --out (plus partition.json, which records --shard-bytes); `geloc merge build --out
+SHARDS PART...` combines them byte-identically to a single build (docs/SCALE.md). A rerun
+after an interruption keeps the completed shards and continues. Memory does not grow with
+the dataset: pairs are read and views built scene by scene (docs/TRAINING_SHARDS.md).
 
 Exit codes: 0 ok, 2 bad usage or bad input.";
+
+/// Key of the target shard size in the `data` member of a build's `partition.json`.
+pub const MERGE_SHARD_BYTES: &str = "shard_bytes";
+/// Key of the shard file prefix in the `data` member of a build's `partition.json`.
+pub const MERGE_PREFIX: &str = "prefix";
 
 /// Points precision.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -96,8 +102,13 @@ pub fn run(args: BuildArgs) -> anyhow::Result<ExitCode> {
     opts.set.target_shard_bytes = args.shard_bytes;
     let views = StoreViews::open(&args.store).context("opening the view stores")?;
     let pairs = TablePairs::new(&args.pairs);
-    // The marker first: a committed partition output always says which partition it is.
-    super::partition::write_marker(&args.out, "build", args.partition)?;
+    // The marker first: a committed partition output always says which partition it is,
+    // and records what `geloc merge build` needs to write the single build's shards.
+    let merge_data = serde_json::json!({
+        MERGE_SHARD_BYTES: opts.set.target_shard_bytes,
+        MERGE_PREFIX: opts.set.prefix,
+    });
+    super::partition::write_marker_with(&args.out, "build", args.partition, Some(merge_data))?;
     let s = build(&views, &pairs, &args.out, &opts)
         .with_context(|| format!("building training shards in {}", args.out.display()))?;
     eprintln!(

@@ -25,7 +25,7 @@ const AFTER_HELP: &str = "\
 Examples (N = 4 partitions, one directory per partition):
   geloc merge ingest --out stores/megadepth stores/part-*/megadepth
   geloc merge pairs  --out pairs pairs/part-*
-  geloc merge build  --out train train/part-*          (same --shard-bytes as geloc build)
+  geloc merge build  --out train train/part-*          (shard size: from partition.json)
   geloc merge check  --out qa qa/part-* [--config qa.toml]
 
 Each merge needs every partition 0..N-1 exactly once (any order) and refuses anything else:
@@ -75,9 +75,10 @@ struct Common {
 struct BuildMerge {
     #[command(flatten)]
     common: Common,
-    /// Target shard size in bytes: the value given to `geloc build`.
-    #[arg(long, default_value_t = 256 << 20)]
-    shard_bytes: u64,
+    /// Target shard size in bytes given to `geloc build` (default: the value the
+    /// partitions' partition.json records; needed only for outputs that record none).
+    #[arg(long)]
+    shard_bytes: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -171,10 +172,57 @@ fn pairs(c: &Common) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The shard options the partitions were built with: what their markers record (all equal),
+/// checked against `--shard-bytes` when both are given.
+fn build_set_options(b: &BuildMerge) -> anyhow::Result<geloc_shard::SetOptions> {
+    use super::build::{MERGE_PREFIX, MERGE_SHARD_BYTES};
+    let mut set = geloc_train::BuildOptions::default().set;
+    let mut recorded: Option<(u64, String, &Path)> = None;
+    for d in &b.common.parts {
+        let (_, data) = read_marker_with(d, "build")?;
+        let bytes = data.get(MERGE_SHARD_BYTES).and_then(serde_json::Value::as_u64);
+        let prefix = data.get(MERGE_PREFIX).and_then(serde_json::Value::as_str);
+        let Some(bytes) = bytes else {
+            if b.shard_bytes.is_none() {
+                bail!(
+                    "{}: its partition.json does not record the build's shard size (a 0/1 \
+                     build or an older geloc): pass the --shard-bytes given to geloc build",
+                    d.display()
+                );
+            }
+            continue;
+        };
+        let prefix = prefix.unwrap_or(&set.prefix).to_owned();
+        match &recorded {
+            Some((b0, p0, d0)) if (*b0, p0.as_str()) != (bytes, prefix.as_str()) => bail!(
+                "{} was built with shard size {bytes} and prefix {prefix:?}, {} with {b0} and \
+                 {p0:?}: partitions must be built with the same options",
+                d.display(),
+                d0.display()
+            ),
+            Some(_) => {}
+            None => recorded = Some((bytes, prefix, d.as_path())),
+        }
+    }
+    match (&recorded, b.shard_bytes) {
+        (Some((r, _, d)), Some(f)) if *r != f => bail!(
+            "--shard-bytes {f} differs from the {r} that {} records (built with geloc build \
+             --shard-bytes {r})",
+            d.join(super::partition::MARKER).display()
+        ),
+        (Some((r, p, _)), _) => {
+            set.target_shard_bytes = *r;
+            set.prefix.clone_from(p);
+        }
+        (None, Some(f)) => set.target_shard_bytes = f,
+        (None, None) => bail!("no partition output records the shard size: pass --shard-bytes"),
+    }
+    Ok(set)
+}
+
 fn build(b: &BuildMerge) -> anyhow::Result<ExitCode> {
     let parts = partitions(&b.common, "build")?;
-    let mut set = geloc_train::BuildOptions::default().set;
-    set.target_shard_bytes = b.shard_bytes;
+    let set = build_set_options(b)?;
     let inputs: Vec<(PathBuf, Partition)> = b.common.parts.iter().cloned().zip(parts).collect();
     let m = geloc_train::merge::merge_sets(&inputs, &b.common.out, set)?;
     println!(

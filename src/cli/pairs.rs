@@ -2,22 +2,23 @@
 //! and resolve it against a view store; both write parquet pair tables
 //! (crates/pairs `table` schema).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use geloc_core::Partition;
-use geloc_ingest::store::ViewStoreReader;
+use geloc_ingest::store::SceneEntry;
 use geloc_ingest::Limits;
 use geloc_pairs::import::{
     read_pair_file, resolve_pairs, MapResolver, PairFileKind, ResolvedView, UpstreamRef,
 };
 use geloc_pairs::mine::{mine_scene, MineConfig};
 use geloc_pairs::plan::canonical_dataset;
-use geloc_pairs::table::{rows_from_mined, write_table};
+use geloc_pairs::table::{rows_from_mined, sort_rows, write_table, TableWriter};
 use geloc_pairs::views::{view_bucket_mask, InMemoryScene, MemoryView, ViewMeta};
+use geloc_train::store_source::StreamingStore;
 
 use super::EXIT_BAD_INPUT;
 
@@ -132,7 +133,9 @@ fn dataset_key(name: &str) -> String {
 }
 
 fn mine(a: MineArgs) -> anyhow::Result<ExitCode> {
-    let store = match ViewStoreReader::open(&a.store) {
+    // The streaming reader drops its shard mappings as it goes: resident memory does not
+    // grow with the store (geloc_train::store_source).
+    let store = match StreamingStore::open(&a.store) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {}: {e}", a.store.display());
@@ -146,50 +149,66 @@ fn mine(a: MineArgs) -> anyhow::Result<ExitCode> {
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     super::partition::write_marker(&a.out, "pairs", a.partition)?;
-    let mut rows = Vec::new();
     // Named after the store's dataset (not its first view), so that every partition, even
     // one without scenes, writes the same file name.
     let store_dataset = store.meta().dataset.clone();
     let dataset = dataset_key(&store_dataset);
-    for entry in store.scenes() {
-        if !a.partition.contains(&store_dataset, &entry.name) {
-            continue;
-        }
-        let views = store.scene_views(&entry.name).into_iter().flatten();
-        let mut mem = Vec::new();
-        for v in views {
-            let v = v?;
-            mem.push(MemoryView {
-                meta: ViewMeta {
-                    id: v.key.clone(),
-                    k: v.intrinsics,
-                    world_from_cam: v.world_from_cam,
-                    width: v.width as usize,
-                    height: v.height as usize,
-                },
-                depth: v.depth,
-            });
-        }
-        let scene =
-            InMemoryScene { dataset: dataset.clone(), scene: entry.name.clone(), views: mem };
-        let (pairs, st) = mine_scene(&scene, &cfg)?;
-        eprintln!(
-            "scene {}: {} views ({} without depth, not mined), {} candidates, {} scored, {} kept",
-            entry.name, st.views, st.without_depth, st.candidates, st.scored, st.kept
-        );
-        let split = entry.split.clone().unwrap_or_else(|| "train".to_string());
-        rows.extend(rows_from_mined(&scene, &split, &pairs)?);
-    }
     let path =
         a.out.join(format!("{}.parquet", if dataset.is_empty() { "empty" } else { &dataset }));
-    let n = rows.len();
-    write_table(&path, &mut rows)?;
+    // Rows go out in table order (dataset, split, scene, ...): the store's scenes are sorted
+    // by name, so mining split by split (splits sorted) and sorting each scene's rows gives
+    // that order, and the writer streams row groups instead of holding every row.
+    let split_of = |e: &SceneEntry| e.split.clone().unwrap_or_else(|| "train".to_string());
+    let splits: BTreeSet<String> = store.scenes().iter().map(split_of).collect();
+    let mut table = TableWriter::create(&path)?;
+    let mine_split = |split: &str, table: &mut TableWriter| -> anyhow::Result<()> {
+        for entry in store.scenes() {
+            if split_of(entry) != split || !a.partition.contains(&store_dataset, &entry.name) {
+                continue;
+            }
+            let mut mem = Vec::new();
+            for v in store.scene_views(&entry.name).into_iter().flatten() {
+                let v = v?;
+                mem.push(MemoryView {
+                    meta: ViewMeta {
+                        id: v.key.clone(),
+                        k: v.intrinsics,
+                        world_from_cam: v.world_from_cam,
+                        width: v.width as usize,
+                        height: v.height as usize,
+                    },
+                    depth: v.depth,
+                });
+            }
+            let scene =
+                InMemoryScene { dataset: dataset.clone(), scene: entry.name.clone(), views: mem };
+            let (pairs, st) = mine_scene(&scene, &cfg)?;
+            eprintln!(
+                "scene {}: {} views ({} without depth, not mined), {} candidates, {} scored, {} \
+                 kept",
+                entry.name, st.views, st.without_depth, st.candidates, st.scored, st.kept
+            );
+            let mut rows = rows_from_mined(&scene, split, &pairs)?;
+            sort_rows(&mut rows);
+            for r in rows {
+                table.push(r)?;
+            }
+        }
+        Ok(())
+    };
+    for split in &splits {
+        if let Err(e) = mine_split(split, &mut table) {
+            table.abort();
+            return Err(e);
+        }
+    }
+    let n = table.finish()?;
     println!("{n} pairs -> {}", path.display());
     Ok(ExitCode::SUCCESS)
 }
 
 fn import(a: ImportArgs) -> anyhow::Result<ExitCode> {
-    let store = match ViewStoreReader::open(&a.store) {
+    let store = match StreamingStore::open(&a.store) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {}: {e}", a.store.display());
@@ -224,8 +243,8 @@ fn import(a: ImportArgs) -> anyhow::Result<ExitCode> {
     let mut map = MapResolver(BTreeMap::new());
     let store_dataset = store.meta().dataset.clone();
     let dataset = dataset_key(&store_dataset);
-    for v in store.iter() {
-        let v = v?;
+    for id in 0..store.len() {
+        let v = store.view(id)?;
         let rv = ResolvedView {
             id: v.key.clone(),
             scene: v.scene.clone(),

@@ -35,8 +35,8 @@ use parquet::schema::parser::parse_message_type;
 use crate::plan::{Catalog, SourcePairs};
 use crate::PairsError;
 
-/// Rows per parquet row group.
-pub const ROW_GROUP: usize = 1 << 20;
+/// Rows per parquet row group (also the most rows a [`TableWriter`] holds in memory).
+pub const ROW_GROUP: usize = 1 << 16;
 
 /// The parquet schema of a pair table.
 pub const SCHEMA: &str = "message geloc_pairs_v1 {
@@ -107,19 +107,94 @@ pub fn sort_rows(rows: &mut [PairRow]) {
 /// Write `rows` (sorted here) to `path`.
 pub fn write_table(path: &Path, rows: &mut [PairRow]) -> Result<(), PairsError> {
     sort_rows(rows);
-    let schema = Arc::new(parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?);
-    let level = ZstdLevel::try_new(3).map_err(|e| table_err(path, e))?;
-    let props = Arc::new(
-        WriterProperties::builder()
-            .set_compression(Compression::ZSTD(level))
-            .set_created_by("geloc-pairs v1".to_string())
-            .build(),
-    );
-    let tmp = path.with_extension("parquet.tmp");
-    let file = File::create(&tmp).map_err(|source| PairsError::Io { path: tmp.clone(), source })?;
-    let mut w = SerializedFileWriter::new(file, schema, props).map_err(|e| table_err(path, e))?;
-    for chunk in rows.chunks(ROW_GROUP) {
-        let mut rg = w.next_row_group().map_err(|e| table_err(path, e))?;
+    let mut w = TableWriter::create(path)?;
+    for r in rows.iter() {
+        w.push(r.clone())?;
+    }
+    w.finish()?;
+    Ok(())
+}
+
+/// Writes a pair table from rows given in table order, holding at most [`ROW_GROUP`] rows:
+/// a row group is written each time that many are pending. The bytes equal
+/// [`write_table`]'s for the same rows (it uses this writer). Written to `<path>.tmp`,
+/// renamed by [`TableWriter::finish`].
+pub struct TableWriter {
+    path: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    writer: SerializedFileWriter<File>,
+    pending: Vec<PairRow>,
+    last: Option<PairRow>,
+    rows: u64,
+}
+
+impl std::fmt::Debug for TableWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TableWriter")
+            .field("path", &self.path)
+            .field("rows", &self.rows)
+            .field("pending", &self.pending.len())
+            .finish()
+    }
+}
+
+impl TableWriter {
+    /// Start the table `path` (writing `<path>.tmp`).
+    pub fn create(path: &Path) -> Result<Self, PairsError> {
+        let schema = Arc::new(parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?);
+        let level = ZstdLevel::try_new(3).map_err(|e| table_err(path, e))?;
+        let props = Arc::new(
+            WriterProperties::builder()
+                .set_compression(Compression::ZSTD(level))
+                .set_created_by("geloc-pairs v1".to_string())
+                .build(),
+        );
+        let tmp = path.with_extension("parquet.tmp");
+        let file =
+            File::create(&tmp).map_err(|source| PairsError::Io { path: tmp.clone(), source })?;
+        let writer =
+            SerializedFileWriter::new(file, schema, props).map_err(|e| table_err(path, e))?;
+        Ok(Self { path: path.to_path_buf(), tmp, writer, pending: Vec::new(), last: None, rows: 0 })
+    }
+
+    /// Append one row; it must not sort before the row appended last.
+    pub fn push(&mut self, row: PairRow) -> Result<(), PairsError> {
+        if let Some(l) = self.pending.last().or(self.last.as_ref()) {
+            if row.key() < l.key() {
+                let reason = format!(
+                    "row {} / {} of scene {:?} pushed out of table order",
+                    row.view_a, row.view_b, row.scene
+                );
+                return Err(table_err(&self.path, reason));
+            }
+        }
+        self.pending.push(row);
+        self.rows += 1;
+        if self.pending.len() >= ROW_GROUP {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Rows appended so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Rows held in memory, not yet written (at most [`ROW_GROUP`]).
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Write the pending rows as one row group.
+    fn flush(&mut self) -> Result<(), PairsError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let path = self.path.as_path();
+        let chunk = std::mem::take(&mut self.pending);
+        self.last = chunk.last().cloned();
+        let mut rg = self.writer.next_row_group().map_err(|e| table_err(path, e))?;
         let mut col = 0usize;
         while let Some(mut c) = rg.next_column().map_err(|e| table_err(path, e))? {
             let strings = |f: fn(&PairRow) -> &str| -> Vec<ByteArray> {
@@ -154,10 +229,26 @@ pub fn write_table(path: &Path, rows: &mut [PairRow]) -> Result<(), PairsError> 
             col += 1;
         }
         rg.close().map_err(|e| table_err(path, e))?;
+        Ok(())
     }
-    w.close().map_err(|e| table_err(path, e))?;
-    std::fs::rename(&tmp, path)
-        .map_err(|source| PairsError::Io { path: path.to_path_buf(), source })
+
+    /// Give up: close and remove the temporary file (nothing is renamed into place).
+    pub fn abort(self) {
+        let tmp = self.tmp.clone();
+        drop(self);
+        // Best effort: a leftover `.tmp` is never read as a table.
+        let _ = std::fs::remove_file(tmp);
+    }
+
+    /// Write the last row group, close the file and rename it into place. Returns the rows.
+    pub fn finish(mut self) -> Result<u64, PairsError> {
+        self.flush()?;
+        let path = self.path.clone();
+        self.writer.close().map_err(|e| table_err(&path, e))?;
+        std::fs::rename(&self.tmp, &path)
+            .map_err(|source| PairsError::Io { path: path.clone(), source })?;
+        Ok(self.rows)
+    }
 }
 
 fn clamp_i32(v: u32) -> i32 {
@@ -166,22 +257,60 @@ fn clamp_i32(v: u32) -> i32 {
 
 /// Read a pair table written by [`write_table`] (the schema is checked column by column).
 pub fn read_table(path: &Path) -> Result<Vec<PairRow>, PairsError> {
-    let file =
-        File::open(path).map_err(|source| PairsError::Io { path: path.to_path_buf(), source })?;
-    let reader = SerializedFileReader::new(file).map_err(|e| table_err(path, e))?;
-    let expected = parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?;
-    let got = reader.metadata().file_metadata().schema();
-    if got.get_fields() != expected.get_fields() {
-        return Err(table_err(
-            path,
-            "schema differs from geloc_pairs_v1 (see geloc_pairs::table::SCHEMA)",
-        ));
+    let rows = TableRows::open(path)?;
+    let mut out = Vec::with_capacity(usize::try_from(rows.num_rows()).unwrap_or(0).min(1 << 24));
+    for r in rows {
+        out.push(r?);
     }
-    let n = reader.metadata().file_metadata().num_rows();
-    let mut rows = Vec::with_capacity(usize::try_from(n).unwrap_or(0).min(1 << 24));
-    let iter = reader.get_row_iter(None).map_err(|e| table_err(path, e))?;
-    for (i, row) in iter.enumerate() {
-        let row = row.map_err(|e| table_err(path, format!("row {i}: {e}")))?;
+    Ok(out)
+}
+
+/// The rows of a pair table, read one at a time in file order (the parquet reader decodes
+/// page by page, so memory does not grow with the table).
+pub struct TableRows {
+    path: std::path::PathBuf,
+    num_rows: u64,
+    iter: parquet::record::reader::RowIter<'static>,
+    next: usize,
+}
+
+impl std::fmt::Debug for TableRows {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TableRows").field("path", &self.path).field("next", &self.next).finish()
+    }
+}
+
+impl TableRows {
+    /// Open `path` and check its schema.
+    pub fn open(path: &Path) -> Result<Self, PairsError> {
+        let file = File::open(path)
+            .map_err(|source| PairsError::Io { path: path.to_path_buf(), source })?;
+        let reader = SerializedFileReader::new(file).map_err(|e| table_err(path, e))?;
+        let expected = parse_message_type(SCHEMA).map_err(|e| table_err(path, e))?;
+        let got = reader.metadata().file_metadata().schema();
+        if got.get_fields() != expected.get_fields() {
+            return Err(table_err(
+                path,
+                "schema differs from geloc_pairs_v1 (see geloc_pairs::table::SCHEMA)",
+            ));
+        }
+        let num_rows = u64::try_from(reader.metadata().file_metadata().num_rows()).unwrap_or(0);
+        let iter = parquet::record::reader::RowIter::from_file_into(Box::new(reader));
+        Ok(Self { path: path.to_path_buf(), num_rows, iter, next: 0 })
+    }
+
+    /// Rows the file declares.
+    pub fn num_rows(&self) -> u64 {
+        self.num_rows
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn decode(&self, row: &parquet::record::Row, i: usize) -> Result<PairRow, PairsError> {
+        let path = self.path.as_path();
         let e = |e: parquet::errors::ParquetError| table_err(path, format!("row {i}: {e}"));
         let s = |j: usize| row.get_string(j).cloned().map_err(e);
         let u = |j: usize| -> Result<u32, PairsError> {
@@ -189,7 +318,7 @@ pub fn read_table(path: &Path) -> Result<Vec<PairRow>, PairsError> {
             u32::try_from(v).map_err(|_| table_err(path, format!("row {i}: negative count {v}")))
         };
         let buckets = row.get_int(9).map_err(e)?;
-        rows.push(PairRow {
+        Ok(PairRow {
             dataset: s(0)?,
             split: s(1)?,
             scene: s(2)?,
@@ -207,9 +336,22 @@ pub fn read_table(path: &Path) -> Result<Vec<PairRow>, PairsError> {
             rotation_deg: row.get_double(11).map_err(e)?,
             baseline: row.get_double(12).map_err(e)?,
             score: row.get_double(13).map_err(e)?,
-        });
+        })
     }
-    Ok(rows)
+}
+
+impl Iterator for TableRows {
+    type Item = Result<PairRow, PairsError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let i = self.next;
+        let row = self.iter.next()?;
+        self.next += 1;
+        Some(
+            row.map_err(|e| table_err(&self.path, format!("row {i}: {e}")))
+                .and_then(|r| self.decode(&r, i)),
+        )
+    }
 }
 
 /// Group table rows into plan sources by (dataset, split), in table order; the fingerprint of
@@ -270,32 +412,63 @@ pub fn rows_from_mined(
 /// Merge the pair tables of partition runs (`geloc merge pairs`): the rows of every input,
 /// in table order, written to `out`. The same rows give the same bytes, so the merged table
 /// is byte-identical to a single run's. A pair (same table key) in two inputs is an error:
-/// partitions split by scene, so that means overlapping inputs. Returns the row count.
+/// partitions split by scene, so that means overlapping inputs. The inputs (each in table
+/// order, as [`write_table`] leaves them) are merged as streams: memory holds one row per
+/// input and the writer's pending row group. Returns the row count.
 pub fn merge_tables(inputs: &[&Path], out: &Path) -> Result<u64, PairsError> {
-    let mut rows = Vec::new();
-    let mut origin = Vec::new();
-    for (i, p) in inputs.iter().enumerate() {
-        let r = read_table(p)?;
-        origin.extend(std::iter::repeat_n(i, r.len()));
-        rows.extend(r);
+    let mut w = TableWriter::create(out)?;
+    match merge_into(inputs, out, &mut w) {
+        Ok(()) => w.finish(),
+        Err(e) => {
+            w.abort();
+            Err(e)
+        }
     }
-    let mut order: Vec<usize> = (0..rows.len()).collect();
-    order.sort_by(|&a, &b| rows[a].key().cmp(&rows[b].key()));
-    if let Some(w) = order.windows(2).find(|w| rows[w[0]].key() == rows[w[1]].key()) {
-        let (r, a, b) = (&rows[w[1]], inputs[origin[w[0]]], inputs[origin[w[1]]]);
-        let reason = format!(
-            "pair {} / {} of scene {:?} is in {} and {}",
-            r.view_a,
-            r.view_b,
-            r.scene,
-            a.display(),
-            b.display()
-        );
-        return Err(table_err(out, reason));
+}
+
+fn merge_into(inputs: &[&Path], out: &Path, w: &mut TableWriter) -> Result<(), PairsError> {
+    let mut streams = Vec::with_capacity(inputs.len());
+    let mut heads: Vec<Option<PairRow>> = Vec::with_capacity(inputs.len());
+    for p in inputs {
+        let mut rows = TableRows::open(p)?;
+        heads.push(rows.next().transpose()?);
+        streams.push(rows);
     }
-    let n = rows.len() as u64;
-    write_table(out, &mut rows)?;
-    Ok(n)
+    let mut last: Option<(PairRow, usize)> = None;
+    loop {
+        let mut pick: Option<usize> = None;
+        for (i, h) in heads.iter().enumerate() {
+            if let Some(r) = h {
+                if pick.and_then(|j| heads[j].as_ref()).is_none_or(|b| r.key() < b.key()) {
+                    pick = Some(i);
+                }
+            }
+        }
+        let Some(i) = pick else { return Ok(()) };
+        let Some(row) = heads[i].take() else { return Ok(()) };
+        heads[i] = streams[i].next().transpose()?;
+        if let Some(next) = &heads[i] {
+            if next.key() < row.key() {
+                let reason = format!("not in table order at scene {:?}", next.scene);
+                return Err(table_err(inputs[i], reason));
+            }
+        }
+        if let Some((prev, pi)) = &last {
+            if prev.key() == row.key() {
+                let reason = format!(
+                    "pair {} / {} of scene {:?} is in {} and {}",
+                    row.view_a,
+                    row.view_b,
+                    row.scene,
+                    inputs[*pi].display(),
+                    inputs[i].display()
+                );
+                return Err(table_err(out, reason));
+            }
+        }
+        w.push(row.clone())?;
+        last = Some((row, i));
+    }
 }
 
 #[cfg(test)]
@@ -320,6 +493,38 @@ mod merge_tests {
             baseline: f64::NAN,
             score: f64::NAN,
         }
+    }
+
+    /// The streaming writer holds at most one row group, cuts row groups where
+    /// `write_table` does (same bytes) and refuses rows out of table order.
+    #[test]
+    fn streaming_writer_holds_one_row_group() {
+        let t = tempfile::tempdir().unwrap();
+        let n = ROW_GROUP + 10;
+        let all: Vec<PairRow> = (0..n)
+            .map(|i| row(&format!("s{:02}", i / 4096), &format!("v{i:07}"), "w", 0.1))
+            .collect();
+        let streamed = t.path().join("streamed.parquet");
+        let mut w = TableWriter::create(&streamed).unwrap();
+        for r in &all {
+            w.push(r.clone()).unwrap();
+            assert!(w.pending() < ROW_GROUP, "a full row group is written at once");
+        }
+        assert_eq!(w.finish().unwrap(), n as u64);
+        let whole = t.path().join("whole.parquet");
+        write_table(&whole, &mut all.clone()).unwrap();
+        assert_eq!(std::fs::read(&streamed).unwrap(), std::fs::read(&whole).unwrap());
+        let f = SerializedFileReader::new(File::open(&streamed).unwrap()).unwrap();
+        assert_eq!(f.metadata().num_row_groups(), 2);
+        assert_eq!(TableRows::open(&streamed).unwrap().count(), n);
+
+        let p = t.path().join("bad.parquet");
+        let mut w = TableWriter::create(&p).unwrap();
+        w.push(row("s2", "a", "b", 0.0)).unwrap();
+        let e = w.push(row("s1", "a", "b", 0.0)).unwrap_err();
+        assert!(e.to_string().contains("out of table order"), "{e}");
+        w.abort();
+        assert!(!p.exists() && !p.with_extension("parquet.tmp").exists());
     }
 
     #[test]

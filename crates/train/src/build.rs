@@ -3,10 +3,12 @@
 //! ids, flags), scene-clustered, partitioned by scene, resumable.
 //!
 //! Order: scenes in bytewise order of `dataset/scene`, views of a scene in key order. A scene
-//! belongs to partition `xxh3(scene key) % N`. Views of one scene are prepared in parallel
-//! (rayon) and pushed in order, so the output is byte-identical for any thread count. A rerun
-//! keeps the completed shards of an interrupted run (the shard set writer verifies them),
-//! checks that they hold exactly the views this input puts first, and continues after them.
+//! belongs to partition `xxh3(scene key) % N`. The pairs are read scene by scene
+//! ([`PairSource::scenes`]) and each scene is built and written before the next is read.
+//! Views of one scene are prepared in parallel (rayon, windows of [`VIEW_WINDOW`]) and
+//! pushed in order, so the output is byte-identical for any thread count. A rerun keeps the
+//! completed shards of an interrupted run (the shard set writer verifies them), checks that
+//! they hold exactly the views this input puts first, and continues after them.
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -24,7 +26,9 @@ use crate::layout::{bucket_bit, canonical_plan, is_portrait, mask_sides, serves,
 use crate::schema::{
     train_schema, PointsDType, ViewMeta, FLAG_HAS_DEPTH, FLAG_METRIC, FLAG_PORTRAIT,
 };
-use crate::source::{scene_of, split_key, PairSource, SourceView, ViewSource};
+use crate::source::{
+    scene_of, split_key, PairEntry, PairSource, ScenePairs, SourceView, ViewSource,
+};
 use crate::TrainError;
 
 /// Options of a build.
@@ -82,7 +86,15 @@ pub fn partition_of(scene: &str, n: u64) -> u64 {
     geloc_core::partition::partition_of_key(scene, n)
 }
 
+/// Views prepared in parallel at a time, at most (bounds the records held before they are
+/// written: a scene of many views is done in windows of this many, in order).
+pub const VIEW_WINDOW: usize = 64;
+
 /// Build training shards into `out` (a shard set directory with `manifest.json`).
+///
+/// Streams scene by scene ([`PairSource::scenes`]): one scene's pairs and requested views,
+/// and at most [`VIEW_WINDOW`] prepared records, are held at a time (docs/TRAINING_SHARDS.md,
+/// "Memory").
 pub fn build(
     views: &dyn ViewSource,
     pairs: &dyn PairSource,
@@ -99,99 +111,177 @@ pub fn build(
             opts.jpeg_quality
         )));
     }
-    let pairs = pairs.pairs()?;
-    // Requested bucket mask of every view, grouped by scene (both BTreeMaps: sorted, stable).
-    let mut requested: BTreeMap<String, u16> = BTreeMap::new();
-    for p in &pairs {
-        let mut mask = 0u16;
-        for &s in &p.short_sides {
-            mask |= bucket_bit(s)?;
-        }
-        for k in [&p.a, &p.b] {
-            split_key(k)?;
-            *requested.entry(k.clone()).or_default() |= mask;
-        }
-    }
-    let mut scenes: BTreeMap<&str, Vec<(&str, u16)>> = BTreeMap::new();
-    for (k, &m) in &requested {
-        let s = scene_of(k)?;
-        if partition_of(s, nparts) == part {
-            scenes.entry(s).or_default().push((k.as_str(), m));
-        }
-    }
+    let scenes = pairs.scenes()?;
     let schema = train_schema(opts.points)?;
     let mut writer = ShardSetWriter::create(out, &schema, opts.set.clone())?;
     let resumed = writer.skip_committed()?;
-    let order: Vec<&str> = scenes.values().flatten().map(|(k, _)| *k).collect();
-    let consumed = check_resumed(out, &opts.set.prefix, resumed, &order)?;
+    let mut kept = KeptRecords::new(out, &opts.set.prefix, resumed);
 
-    let mut served: BTreeMap<&str, u16> = BTreeMap::new();
-    let (mut written, mut not_served, mut seen) = (0u64, 0u64, 0u64);
-    for list in scenes.values() {
-        let skip = consumed.saturating_sub(seen).min(list.len() as u64) as usize;
-        seen += list.len() as u64;
-        let todo = &list[skip..];
-        let recs: Vec<Result<Option<(OwnedRecord, u16)>, TrainError>> =
-            todo.par_iter().map(|&(k, m)| make_record(views, &schema, k, m, opts)).collect();
-        for ((k, _), r) in todo.iter().zip(recs) {
-            match r? {
-                Some((rec, mask)) => {
-                    writer.push(&rec)?;
-                    served.insert(k, mask);
-                    written += 1;
-                }
-                None => not_served += 1,
-            }
+    let (mut written, mut not_served, mut nscenes, mut npairs, mut dropped) = (0, 0, 0, 0, 0);
+    let mut last: Option<String> = None;
+    for sp in scenes {
+        let sp = sp?;
+        if last.as_ref().is_some_and(|l| *l >= sp.scene) {
+            let d = format!("scene '{}' after '{}'", sp.scene, last.unwrap_or_default());
+            return Err(TrainError::Option(format!("pair source: scenes out of order: {d}")));
         }
-        for &(k, m) in &list[..skip] {
-            served.insert(k, m);
-        }
-    }
-    let manifest = writer.finish()?;
-    let mut dropped = 0u64;
-    for p in &pairs {
-        let (Some(ma), Some(mb)) = (served.get(p.a.as_str()), served.get(p.b.as_str())) else {
+        npairs += sp.pairs.len() as u64;
+        let requested = requested_views(&sp)?;
+        last = Some(sp.scene.clone());
+        if partition_of(&sp.scene, nparts) != part || requested.is_empty() {
             continue;
-        };
-        for &s in &p.short_sides {
-            let bit = bucket_bit(s)?;
-            if ma & mb & bit == 0 {
-                dropped += 1;
+        }
+        nscenes += 1;
+        let list: Vec<(&str, u16)> = requested.iter().map(|(k, &m)| (k.as_str(), m)).collect();
+        let skip = kept.consume(&list)?;
+        // Served mask of every view of the scene (kept views: as requested).
+        let mut served: BTreeMap<&str, u16> = list[..skip].iter().copied().collect();
+        for window in list[skip..].chunks(VIEW_WINDOW) {
+            let recs: Vec<Result<Option<(OwnedRecord, u16)>, TrainError>> =
+                window.par_iter().map(|&(k, m)| make_record(views, &schema, k, m, opts)).collect();
+            for (&(k, _), r) in window.iter().zip(recs) {
+                match r? {
+                    Some((rec, mask)) => {
+                        writer.push(&rec)?;
+                        served.insert(k, mask);
+                        written += 1;
+                    }
+                    None => not_served += 1,
+                }
             }
         }
+        dropped += dropped_pair_buckets(&sp.pairs, &served)?;
     }
+    kept.finish()?;
+    let manifest = writer.finish()?;
     Ok(BuildSummary {
         views_written: written,
         views_resumed: resumed,
         views_not_served: not_served,
-        scenes: scenes.len() as u64,
-        pairs: pairs.len() as u64,
+        scenes: nscenes,
+        pairs: npairs,
         pair_buckets_dropped: dropped,
         manifest,
     })
 }
 
-/// The `n` records kept from an earlier run must be the views of `order` in order (views
-/// between them are ones the policy does not serve). Returns how many entries of `order`
-/// they cover.
-fn check_resumed(out: &Path, prefix: &str, n: u64, order: &[&str]) -> Result<u64, TrainError> {
-    let (mut pos, mut kept, mut shard) = (0usize, 0u64, 0usize);
-    let bad = |detail: String| TrainError::Resume { path: PathBuf::from(out), detail };
-    while kept < n {
-        let r = ShardReader::open(out.join(geloc_shard::shard_file_name(prefix, shard)))?;
-        for id in 0..r.len() {
-            let key = r.key(id)?;
-            match order[pos.min(order.len())..].iter().position(|&k| k == key) {
-                Some(j) => pos += j + 1,
-                None => {
-                    return Err(bad(format!("kept record {kept} '{key}' is not next in the input")))
-                }
-            }
-            kept += 1;
+/// Requested bucket mask of every view of one scene's pairs, in key order. Both views of a
+/// pair must be views of the scene.
+fn requested_views(sp: &ScenePairs) -> Result<BTreeMap<String, u16>, TrainError> {
+    let mut requested: BTreeMap<String, u16> = BTreeMap::new();
+    for p in &sp.pairs {
+        let mut mask = 0u16;
+        for &s in &p.short_sides {
+            mask |= bucket_bit(s)?;
         }
-        shard += 1;
+        for k in [&p.a, &p.b] {
+            if scene_of(k)? != sp.scene {
+                return Err(TrainError::BadKey {
+                    key: k.clone(),
+                    detail: format!(
+                        "pair '{}' / '{}' of scene '{}' names a view of another scene",
+                        p.a, p.b, sp.scene
+                    ),
+                });
+            }
+            *requested.entry(k.clone()).or_default() |= mask;
+        }
     }
-    Ok(pos as u64)
+    Ok(requested)
+}
+
+/// (pair, bucket) combinations of `pairs` that a view does not serve, for pairs whose views
+/// are both in `served`.
+fn dropped_pair_buckets(
+    pairs: &[PairEntry],
+    served: &BTreeMap<&str, u16>,
+) -> Result<u64, TrainError> {
+    let mut dropped = 0u64;
+    for p in pairs {
+        let (Some(ma), Some(mb)) = (served.get(p.a.as_str()), served.get(p.b.as_str())) else {
+            continue;
+        };
+        for &s in &p.short_sides {
+            if ma & mb & bucket_bit(s)? == 0 {
+                dropped += 1;
+            }
+        }
+    }
+    Ok(dropped)
+}
+
+/// The records an interrupted earlier run committed, read back key by key (one shard open at
+/// a time) and matched against the views this input puts first, scene by scene: they must be
+/// those views in order (views between them are ones the policy does not serve).
+struct KeptRecords<'a> {
+    out: &'a Path,
+    prefix: &'a str,
+    left: u64,
+    shard: usize,
+    reader: Option<(ShardReader, u64)>,
+    matched: u64,
+}
+
+impl<'a> KeptRecords<'a> {
+    fn new(out: &'a Path, prefix: &'a str, n: u64) -> Self {
+        Self { out, prefix, left: n, shard: 0, reader: None, matched: 0 }
+    }
+
+    fn bad(&self, detail: String) -> TrainError {
+        TrainError::Resume { path: PathBuf::from(self.out), detail }
+    }
+
+    /// Key of the next kept record, if any remain.
+    fn peek(&mut self) -> Result<Option<String>, TrainError> {
+        while self.left > 0 {
+            if let Some((r, id)) = &self.reader {
+                if *id < r.len() {
+                    return Ok(Some(r.key(*id)?.to_owned()));
+                }
+                self.reader = None;
+                self.shard += 1;
+                continue;
+            }
+            let path = self.out.join(geloc_shard::shard_file_name(self.prefix, self.shard));
+            self.reader = Some((ShardReader::open(path)?, 0));
+        }
+        Ok(None)
+    }
+
+    fn advance(&mut self) {
+        if let Some((_, id)) = &mut self.reader {
+            *id += 1;
+        }
+        self.left -= 1;
+        self.matched += 1;
+    }
+
+    /// How many views of `list` (one scene, in build order) the kept records cover: past the
+    /// last one they hold, or all of them when the kept records go on in a later scene.
+    fn consume(&mut self, list: &[(&str, u16)]) -> Result<usize, TrainError> {
+        let mut pos = 0usize;
+        while let Some(key) = self.peek()? {
+            match list[pos..].iter().position(|&(k, _)| k == key) {
+                Some(j) => {
+                    pos += j + 1;
+                    self.advance();
+                }
+                None => return Ok(list.len()),
+            }
+        }
+        Ok(pos)
+    }
+
+    /// Every kept record must have been matched.
+    fn finish(mut self) -> Result<(), TrainError> {
+        match self.peek()? {
+            Some(key) => {
+                let kept = self.matched;
+                Err(self.bad(format!("kept record {kept} '{key}' is not next in the input")))
+            }
+            None => Ok(()),
+        }
+    }
 }
 
 /// One view's record, or `None` when it serves no requested bucket under the policy.

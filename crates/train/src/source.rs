@@ -2,6 +2,8 @@
 //! ([`PairSource`]). The view store and the pair tables implement these; tests use
 //! [`crate::synthetic`].
 
+use std::collections::BTreeMap;
+
 use geloc_core::{DepthMap, Intrinsics, WorldFromCam};
 
 use crate::TrainError;
@@ -44,10 +46,39 @@ pub struct PairEntry {
     pub short_sides: Vec<usize>,
 }
 
+/// The pairs of one scene: both views of every pair are views of `scene`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScenePairs {
+    /// Scene key `dataset/scene`.
+    pub scene: String,
+    /// The scene's pairs (any order).
+    pub pairs: Vec<PairEntry>,
+}
+
+/// Scenes one at a time, in bytewise order of their key, each scene once.
+pub type SceneIter<'a> = Box<dyn Iterator<Item = Result<ScenePairs, TrainError>> + 'a>;
+
 /// The pairs a build must serve.
 pub trait PairSource {
-    /// Every pair (any order; the builder sorts).
+    /// Every pair (any order).
     fn pairs(&self) -> Result<Vec<PairEntry>, TrainError>;
+
+    /// The pairs scene by scene (what the builder reads). The default groups
+    /// [`PairSource::pairs`] in memory ([`group_by_scene`]); sources over large inputs
+    /// stream, holding one scene at a time ([`crate::pair_table::TablePairs`]).
+    fn scenes(&self) -> Result<SceneIter<'_>, TrainError> {
+        group_by_scene(self.pairs()?)
+    }
+}
+
+/// Group pairs by the scene of their first view, scenes in key order.
+pub fn group_by_scene(pairs: Vec<PairEntry>) -> Result<SceneIter<'static>, TrainError> {
+    let mut scenes: BTreeMap<String, Vec<PairEntry>> = BTreeMap::new();
+    for p in pairs {
+        let s = scene_of(&p.a)?.to_owned();
+        scenes.entry(s).or_default().push(p);
+    }
+    Ok(Box::new(scenes.into_iter().map(|(scene, pairs)| Ok(ScenePairs { scene, pairs }))))
 }
 
 /// A view key split into (dataset, scene, frame): dataset before the first `/`, frame after

@@ -9,11 +9,13 @@ use std::path::Path;
 use geloc_ingest::adapter::{DepthSource, RawView, RgbImage};
 use geloc_ingest::formats::image_size::ImageEncoding;
 use geloc_ingest::store::writer::config_hash;
+use geloc_ingest::store::ViewStoreReader;
 use geloc_ingest::store::{
     encode_view, RgbPolicy, StoreMeta, StoreOptions, ViewStoreWriter, STORE_FORMAT,
     VIEW_SCHEMA_NAME,
 };
-use geloc_train::store_source::StoreViews;
+use geloc_shard::ReadOptions;
+use geloc_train::store_source::{StoreViews, StreamingStore};
 use geloc_train::synthetic::{SynthScene, SynthSource};
 use geloc_train::{build, TrainSet, SHORT_SIDES};
 
@@ -28,7 +30,11 @@ fn png(rgb: &[u8], w: usize, h: usize) -> Vec<u8> {
 use image::ImageEncoder;
 
 fn write_store(dir: &Path, dataset: &'static str, scenes: &[&SynthScene]) {
-    let opts = StoreOptions { rgb: RgbPolicy::Source, ..StoreOptions::default() };
+    write_store_with(dir, dataset, scenes, StoreOptions::default().target_shard_bytes);
+}
+
+fn write_store_with(dir: &Path, dataset: &'static str, scenes: &[&SynthScene], shard_bytes: u64) {
+    let opts = StoreOptions { rgb: RgbPolicy::Source, target_shard_bytes: shard_bytes };
     let mut w = ViewStoreWriter::create(dir, &opts, false).unwrap();
     let params = serde_json::json!({});
     for sc in scenes {
@@ -102,4 +108,40 @@ fn build_from_view_stores_equals_build_from_the_scenes() {
     bad.0[0].a = "nodata/x/000000".into();
     let err = build(&stores, &bad, &tmp.path().join("c"), &common::opts()).unwrap_err();
     assert!(err.to_string().contains("nodata/x/000000"), "{err}");
+}
+
+/// The streaming store reads the same views as the whole-store reader, drops its shard
+/// mappings once `release_bytes` were read (1 byte: after every read) and otherwise keeps
+/// the shards it opened; keys are looked up inside their scene only.
+#[test]
+fn streaming_store_reads_the_same_views_and_drops_its_mappings() {
+    let a = common::scene("orbitset", "s43", geloc_synth::Rig::Orbit, 320, 240, 1, true);
+    let b = common::scene("orbitset", "t44", geloc_synth::Rig::Orbit, 320, 240, 2, true);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("st");
+    write_store_with(&dir, "orbitset", &[&a, &b], 150_000);
+    let whole = ViewStoreReader::open(&dir).unwrap();
+    let shards = whole.shard_set().shards().len();
+    assert!(shards >= 2, "the store rolls over ({shards} shards)");
+    let s = StreamingStore::open_with(&dir, ReadOptions::default(), 1).unwrap();
+    assert_eq!(s.mapped_shards(), 0, "nothing mapped at open");
+    for id in 0..whole.len() {
+        let (x, y) = (whole.view(id).unwrap(), s.view(id).unwrap());
+        assert_eq!(
+            (&x.key, &x.rgb, x.world_from_cam_matrix),
+            (&y.key, &y.rgb, y.world_from_cam_matrix)
+        );
+        assert_eq!(x.depth.map(|d| d.data().to_vec()), y.depth.map(|d| d.data().to_vec()));
+        assert_eq!(s.mapped_shards(), 0, "released after the read");
+        assert_eq!(s.find(&x.key).unwrap(), Some(id));
+    }
+    let keep = StreamingStore::open_with(&dir, ReadOptions::default(), u64::MAX).unwrap();
+    for id in 0..keep.len() {
+        keep.view(id).unwrap();
+    }
+    assert_eq!(keep.mapped_shards(), shards, "no release below the threshold");
+    assert_eq!(keep.find("orbitset/s43/999999").unwrap(), None);
+    assert_eq!(keep.find("orbitset/nope/000000").unwrap(), None);
+    assert_eq!(keep.find("other/s43/000000").unwrap(), None);
+    assert_eq!(keep.scene_views("t44").unwrap().count(), b.data.len());
 }
