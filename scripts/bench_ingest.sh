@@ -22,7 +22,8 @@
 #        needs fewer crates built)
 # Env:   CARGO_TARGET_DIR (default ~/.cache/geloc/target), GELOC_BENCH_PROFILE (default
 #        release), BENCH_DIR (default a temporary directory, removed at the end),
-#        GELOC_BENCH_NO_FSYNC=1 (example driver only: ingest without fsync, to measure its share).
+#        GELOC_BENCH_NO_FSYNC=1 (example driver only: ingest without fsync, to measure its share),
+#        GELOC_BENCH_NO_BUILD=1 (use the binaries already under CARGO_TARGET_DIR as they are).
 set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
@@ -36,7 +37,7 @@ while [ $# -gt 0 ]; do
     --runs) RUNS="$2"; shift 2 ;;
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
-    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -45,13 +46,14 @@ done
 
 # Typical image size of each release (datasets.md): ARKitScenes lowres_wide 256x192,
 # BlendedMVS low-res 768x576, Habitat renders 512x512, RealEstate10K frames 640x360,
-# StaticThings3D 960x540, Waymo front camera 1920x1280; CO3D (portrait), MegaDepth, ScanNet++
-# and WildRGB-D vary per sequence and get a VGA-class size.
+# StaticThings3D 960x540; Waymo 960x640 (half its 1920x1280 front camera, to keep the run
+# short: its lidar projection and undistortion scale with the pixels); CO3D (portrait),
+# MegaDepth, ScanNet++ and WildRGB-D vary per sequence and get a VGA-class size.
 real_size() {
   case "$1" in
     arkitscenes) echo 256x192 ;; blendedmvs) echo 768x576 ;; co3d) echo 480x640 ;;
     habitat) echo 512x512 ;; megadepth) echo 1024x768 ;; realestate10k) echo 640x360 ;;
-    scannetpp) echo 640x480 ;; staticthings3d) echo 960x540 ;; waymo) echo 1920x1280 ;;
+    scannetpp) echo 640x480 ;; staticthings3d) echo 960x540 ;; waymo) echo 960x640 ;;
     wildrgbd) echo 640x480 ;; *) echo "" ;;
   esac
 }
@@ -65,8 +67,9 @@ size_of() { # dataset -> "" (layout default) or WxH
 
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
 BOUND="$CARGO_TARGET_DIR/$dir/examples/codec_bound"
+build() { [ -n "${GELOC_BENCH_NO_BUILD:-}" ] || (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" "$@"); }
 if [ "$DRIVER" = bin ]; then
-  (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" --bin geloc)
+  build --bin geloc
   GELOC="$CARGO_TARGET_DIR/$dir/geloc"
   synth() { # dataset out [WxH]
     local sz=()
@@ -76,12 +79,12 @@ if [ "$DRIVER" = bin ]; then
   }
   ingest_argv() { ARGV=("$GELOC" ingest --dataset "$1" --root "$2" --out "$3" --threads "$4" --quiet); }
 else
-  (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example ingest_run)
+  build -p geloc-ingest --example ingest_run
   RUN="$CARGO_TARGET_DIR/$dir/examples/ingest_run"
   synth() { "$RUN" synth "$1" "$SCENES" "$FRAMES" "$2" ${3:+"$3"}; }
   ingest_argv() { ARGV=("$RUN" ingest "$1" "$2" "$3" "$4"); }
 fi
-(cd "$ROOT" && cargo build --quiet --profile "$PROFILE" -p geloc-ingest --example codec_bound)
+build -p geloc-ingest --example codec_bound
 WORK="${BENCH_DIR:-$(mktemp -d)}"
 [ -n "${BENCH_DIR:-}" ] || trap 'rm -rf "$WORK"' EXIT
 mkdir -p "$WORK"
@@ -89,17 +92,14 @@ mkdir -p "$WORK"
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 CORES=$(nproc)
 PIN=(taskset -c 0)
-# Ingest RUNS times into fresh stores; prints "median_wall median_cpu" (s).
-ingest_time() { # dataset root threads pinned(0/1)
+# One ingest into a fresh store; prints "wall cpu" (s).
+ingest_once() { # dataset root threads pinned(0/1)
   local pin=()
   [ "$4" = 1 ] && pin=("${PIN[@]}")
-  for _ in $(seq "$RUNS"); do
-    rm -rf "$WORK/store"
-    ingest_argv "$1" "$2" "$WORK/store" "$3"
-    "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
-    awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
-  done > "$WORK/ingest_times"
-  echo "$(cut -d' ' -f1 "$WORK/ingest_times" | median) $(cut -d' ' -f2 "$WORK/ingest_times" | median)"
+  rm -rf "$WORK/store"
+  ingest_argv "$1" "$2" "$WORK/store" "$3"
+  "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
+  awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
 }
 # The files one (untimed) ingest run opens, for the bound's --inputs (strace; without it the
 # bound decodes every depth-like file of the layout, also those ingest never reads).
@@ -115,13 +115,14 @@ trace_inputs() { # dataset root
   rm -rf "$WORK/store_trace" "$WORK/strace"
   INPUTS=(--inputs "$WORK/inputs")
 }
-# The bound RUNS times in one process; prints "median_wall median_cpu" (s).
-bound_time() { # root store threads pinned(0/1)
+# One timed run of the bound (its work list is built first, untimed); prints "wall cpu" (s).
+bound_once() { # root store threads pinned(0/1)
   local pin=()
   [ "$4" = 1 ] && pin=("${PIN[@]}")
-  "${pin[@]}" "$BOUND" --root "$1" --store "$2" --threads "$3" --runs "$RUNS" "${INPUTS[@]}" \
+  "${pin[@]}" "$BOUND" --root "$1" --store "$2" --threads "$3" --runs 1 "${INPUTS[@]}" \
     | sed -n 's/.*median_s=\([0-9.]*\) cpu_s=\([0-9.]*\).*/\1 \2/p'
 }
+col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 
@@ -143,12 +144,18 @@ for ds in "${DATASETS[@]}"; do
     continue
   fi
   trace_inputs "$ds" "$raw"
-  read -r w_i1 c_i1 <<< "$(ingest_time "$ds" "$raw" 1 1)"
-  read -r w_in c_in <<< "$(ingest_time "$ds" "$raw" 0 0)"
+  # Ingest and bound alternate, so that both see the same load on the machine.
+  : > "$WORK/i1"; : > "$WORK/in"; : > "$WORK/b1"; : > "$WORK/bn"
+  for _ in $(seq "$RUNS"); do
+    ingest_once "$ds" "$raw" 1 1 >> "$WORK/i1"
+    bound_once "$raw" "$WORK/store" 1 1 >> "$WORK/b1"
+    ingest_once "$ds" "$raw" 0 0 >> "$WORK/in"
+    bound_once "$raw" "$WORK/store" "$CORES" 0 >> "$WORK/bn"
+  done
   views=$("$BOUND" --root "$raw" --store "$WORK/store" --threads 1 --runs 1 \
     | sed -n 's/views=\([0-9]*\).*/\1/p')
-  read -r w_b1 c_b1 <<< "$(bound_time "$raw" "$WORK/store" 1 1)"
-  read -r w_bn c_bn <<< "$(bound_time "$raw" "$WORK/store" "$CORES" 0)"
+  w_i1=$(col i1 1) c_i1=$(col i1 2) w_in=$(col in 1) c_in=$(col in 2)
+  w_b1=$(col b1 1) c_b1=$(col b1 2) w_bn=$(col bn 1)
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
     "$(ratio "$c_i1" "$c_b1")x | $(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
@@ -158,6 +165,7 @@ done
 echo
 echo "uptime at end: $(uptime)"
 echo "ingest times are the whole ingest process (start-up, listing, journal, shard files, fsync,"
-echo "manifest); the bound times only its codec work, on the files ingest opened (strace: $(command -v strace > /dev/null && echo yes || echo "not installed, every depth-like file"))."
-echo "'ingest CPU $CORES/1' is the CPU time of the"
-echo "$CORES-core run over the 1-core run (parallel overhead; 1.00 = none)."
+traced=$(command -v strace > /dev/null && echo yes || echo "no: every depth-like file")
+echo "manifest); the bound times only its codec work, on the files ingest opened (strace: $traced)."
+echo "'ingest CPU $CORES/1' is the CPU time of the $CORES-core run over the 1-core run (parallel"
+echo "overhead; 1.00 = none)."

@@ -12,9 +12,12 @@
 //! `depth_masks/*.png` value is 0 zeroed (as PyTorch3D's loader does). Not metric.
 //! Set lists (`set_lists/set_lists_*.json`) are read by [`read_set_lists`] for split
 //! selection by the manifest layer; the adapter itself delivers every annotated frame.
+//! A category's `frame_annotations.jgz` (every sequence of the category) is parsed once and
+//! kept for its other sequences while its bytes are unchanged (`sequence_frames`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use geloc_core::convert::pytorch3d::{intrinsics_from_ndc, world_from_cam, NdcFormat};
 use geloc_core::DepthMap;
@@ -26,9 +29,11 @@ use super::common::{
 };
 use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::error::{ErrorKind, Format, FormatError};
-use crate::formats::jgz::{read_frame_annotations, read_sequence_annotations, FrameAnnotation};
+use crate::formats::jgz::{
+    parse_frame_annotations, read_frame_annotations, read_sequence_annotations, FrameAnnotation,
+};
 use crate::formats::png16::read_png16;
-use crate::limits::{read_text, Limits};
+use crate::limits::{read_file, read_text, Limits};
 
 /// The CO3Dv2 adapter.
 #[derive(Debug, Clone, Copy, Default)]
@@ -134,15 +139,63 @@ impl Adapter for Co3d {
         if !fa.is_file() {
             return Err(AdapterError::Missing { path: fa, what: "CO3D frame annotations" });
         }
-        let mut frames: Vec<FrameAnnotation> = read_frame_annotations(&fa, limits)?
-            .into_iter()
-            .filter(|f| f.sequence_name == seq)
-            .collect();
-        frames.sort_by_key(|f| f.frame_number);
+        let frames = sequence_frames(&fa, seq, limits)?;
         let ids = frames.iter().map(|fr| (format!("{:06}", fr.frame_number), fr));
         send_frames(&scene.name, ids, sink, |id, fr| frame_view(scene, id, fr, &fa, limits));
         Ok(())
     }
+}
+
+/// A category's frame annotations grouped by sequence, each sorted by frame number (stable:
+/// file order among equal numbers), with the xxh3 of the `.jgz` bytes they came from.
+struct Grouped {
+    path: PathBuf,
+    xxh3: u64,
+    sequences: Arc<BTreeMap<String, Vec<FrameAnnotation>>>,
+}
+
+/// Categories kept parsed (scenes are read in sorted order, so the scenes in flight span at
+/// most a category boundary).
+const CACHED_CATEGORIES: usize = 2;
+
+/// Recently parsed annotation files. An entry is used only for the same path and the same
+/// file bytes (xxh3 of the compressed file, read again for every scene), so a rewritten
+/// file is parsed again.
+static ANNOTATIONS: Mutex<Vec<Grouped>> = Mutex::new(Vec::new());
+
+/// The frames of sequence `seq` in `frame_annotations.jgz` at `fa`, sorted by frame number.
+/// A real category file holds every sequence of the category (tens of thousands of frames),
+/// so it is parsed once per category, not once per sequence.
+fn sequence_frames(
+    fa: &Path,
+    seq: &str,
+    limits: &Limits,
+) -> Result<Vec<FrameAnnotation>, AdapterError> {
+    let bytes = read_file(fa, Format::Jgz, limits)?;
+    let xxh3 = xxhash_rust::xxh3::xxh3_64(&bytes);
+    // Held while parsing: a worker that needs the same category waits for the result.
+    let mut cache = ANNOTATIONS.lock().unwrap_or_else(|p| p.into_inner());
+    let hit = cache.iter().find(|g| g.xxh3 == xxh3 && g.path == fa);
+    let sequences = match hit {
+        Some(g) => Arc::clone(&g.sequences),
+        None => {
+            let mut grouped: BTreeMap<String, Vec<FrameAnnotation>> = BTreeMap::new();
+            for f in parse_frame_annotations(&bytes, fa, limits)? {
+                grouped.entry(f.sequence_name.clone()).or_default().push(f);
+            }
+            for frames in grouped.values_mut() {
+                frames.sort_by_key(|f| f.frame_number);
+            }
+            let sequences = Arc::new(grouped);
+            if cache.len() >= CACHED_CATEGORIES {
+                cache.remove(0);
+            }
+            cache.push(Grouped { path: fa.to_path_buf(), xxh3, sequences: Arc::clone(&sequences) });
+            sequences
+        }
+    };
+    drop(cache);
+    Ok(sequences.get(seq).cloned().unwrap_or_default())
 }
 
 fn frame_view(
@@ -222,4 +275,47 @@ fn read_depth(
         apply_mask(&mut depth, &root.join(mp), (w, h), "depth_size_mismatch", keep, limits)?;
     }
     Ok(depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    fn write_jgz(path: &Path, frames: &[(&str, i64)]) {
+        let list: Vec<serde_json::Value> = frames
+            .iter()
+            .map(|(seq, n)| {
+                serde_json::json!({"sequence_name": seq, "frame_number": n,
+                    "frame_timestamp": 0.0, "image": {"path": format!("{seq}/{n}.jpg"),
+                    "size": [4, 4]}})
+            })
+            .collect();
+        let mut z = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        z.write_all(serde_json::to_string(&list).unwrap().as_bytes()).unwrap();
+        std::fs::write(path, z.finish().unwrap()).unwrap();
+    }
+
+    fn numbers(fa: &Path, seq: &str) -> Vec<(String, i64)> {
+        let l = Limits::default();
+        let v = sequence_frames(fa, seq, &l).unwrap();
+        v.into_iter().map(|f| (f.image.path, f.frame_number)).collect()
+    }
+
+    #[test]
+    fn sequence_frames_are_sorted_and_follow_a_rewritten_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let fa = dir.path().join(FRAME_ANNOTATIONS);
+        write_jgz(&fa, &[("b", 2), ("a", 7), ("b", 0), ("a", 3), ("b", 1)]);
+        let b = vec![("b/0.jpg".into(), 0), ("b/1.jpg".into(), 1), ("b/2.jpg".into(), 2)];
+        assert_eq!(numbers(&fa, "b"), b);
+        assert_eq!(numbers(&fa, "a"), vec![("a/3.jpg".into(), 3), ("a/7.jpg".into(), 7)]);
+        assert!(numbers(&fa, "c").is_empty());
+        // Same path, new content (same length and possibly the same mtime): parsed again.
+        write_jgz(&fa, &[("b", 5), ("a", 7), ("b", 0), ("a", 3), ("b", 1)]);
+        assert_eq!(numbers(&fa, "b")[2], ("b/5.jpg".into(), 5));
+        std::fs::write(&fa, b"\x1f\x8bnot gzip").unwrap();
+        let e = sequence_frames(&fa, "b", &Limits::default()).unwrap_err().to_string();
+        assert!(e.contains(FRAME_ANNOTATIONS), "{e}");
+    }
 }

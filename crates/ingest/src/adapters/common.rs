@@ -298,10 +298,10 @@ pub(crate) fn apply_mask(
             format!("{}: mask is {}x{}, image is {w}x{h}", path.display(), mask.width, mask.height),
         ));
     }
+    // `keep` once per sample value, then a branch-free pass over the pixels.
+    let table: [bool; 256] = std::array::from_fn(|i| keep(i as u8));
     for (z, &m) in depth.data_mut().iter_mut().zip(&mask.data) {
-        if !keep(m) {
-            *z = 0.0;
-        }
+        *z = if table[usize::from(m)] { *z } else { 0.0 };
     }
     Ok(())
 }

@@ -53,7 +53,7 @@ use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
 };
 use crate::error::{ErrorKind, Format, FormatError};
-use crate::formats::image_size::ImageEncoding;
+use crate::formats::image_size::{image_dimensions, ImageEncoding};
 use crate::formats::tfrecord::TfRecordReader;
 use crate::formats::waymo_camera::{
     is_distorted, project_depth, remove_hidden, surface_zbuffer, undistort,
@@ -215,6 +215,23 @@ fn read_frame(
     ControlFlow::Continue(())
 }
 
+/// The size of a JPEG stored untouched, from its header: it must be a JPEG of at most
+/// `max_pixels` non-zero pixels that ends with its EOI marker (up to 64 bytes of padding).
+fn stored_jpeg_size(bytes: &[u8], max_pixels: u64) -> Result<(u32, u32), String> {
+    let (enc, w, h) = image_dimensions(bytes).map_err(|e| e.to_string())?;
+    if enc != ImageEncoding::Jpeg {
+        return Err(format!("{enc:?} data, not JPEG"));
+    }
+    let pixels = u64::from(w) * u64::from(h);
+    if pixels == 0 || pixels > max_pixels {
+        return Err(format!("{w}x{h} pixels: empty or above the limit {max_pixels}"));
+    }
+    if !bytes.windows(2).rev().take(64).any(|m| m == [0xff, 0xd9]) {
+        return Err("truncated (EOI marker missing)".into());
+    }
+    Ok((w, h))
+}
+
 fn matrix16(t: Option<&Transform>) -> Option<[f64; 16]> {
     <[f64; 16]>::try_from(t?.transform.as_slice()).ok()
 }
@@ -250,9 +267,19 @@ fn camera_view(
         .filter(|b| !b.is_empty())
         .ok_or(("missing_image", format!("camera {cam}: no image bytes")))?;
     let max_pixels = fc.limits.max_array_bytes / 3;
-    let rgb = decode_rgb8(bytes, RgbEncoding::Jpeg, max_pixels)
-        .map_err(|e| ("bad_image", format!("camera {cam}: JPEG: {e}")))?;
-    let (w, h) = (rgb.width, rgb.height);
+    let distorted = is_distorted(&dist);
+    // Undistorting needs the pixels; an image stored as it is needs only its size (from the
+    // JPEG header) and to be complete, as the other datasets' image files are checked.
+    let (rgb, w, h) = if distorted {
+        let rgb = decode_rgb8(bytes, RgbEncoding::Jpeg, max_pixels)
+            .map_err(|e| ("bad_image", format!("camera {cam}: JPEG: {e}")))?;
+        let (w, h) = (rgb.width, rgb.height);
+        (Some(rgb), w, h)
+    } else {
+        let (w, h) = stored_jpeg_size(bytes, max_pixels)
+            .map_err(|e| ("bad_image", format!("camera {cam}: JPEG: {e}")))?;
+        (None, w, h)
+    };
     if let (Some(cw), Some(ch)) = (cal.width, cal.height) {
         if (i64::from(cw), i64::from(ch)) != (i64::from(w), i64::from(h)) {
             return Err((
@@ -261,11 +288,10 @@ fn camera_view(
             ));
         }
     }
-    let rgb_bytes = if is_distorted(&dist) {
-        encode_jpeg(&undistort(&rgb, &k, &dist), UNDISTORTED_JPEG_QUALITY)
-            .map_err(|e| ("bad_image", format!("camera {cam}: re-encoding: {e}")))?
-    } else {
-        bytes.to_vec()
+    let rgb_bytes = match &rgb {
+        Some(rgb) => encode_jpeg(&undistort(rgb, &k, &dist), UNDISTORTED_JPEG_QUALITY)
+            .map_err(|e| ("bad_image", format!("camera {cam}: re-encoding: {e}")))?,
+        None => bytes.to_vec(),
     };
     let lidar = fc.lidar.as_ref().map_err(|e| ("bad_range_image", e.clone()))?;
     let depth: Option<DepthMap> = if lidar.points.is_empty() {

@@ -61,20 +61,26 @@ fn decode_unguarded(bytes: &[u8], limits: &Limits) -> Result<ExrDepth, ErrorKind
         .from_buffered(Cursor::new(bytes))
         .map_err(|e| ErrorKind::decode("EXR", e))?;
     let layer = image.layer_data;
-    let chans = &layer.channel_data.list;
-    let pick = if chans.len() == 1 {
-        chans.first()
-    } else {
-        PREFERRED.iter().find_map(|p| chans.iter().find(|c| c.name.to_string() == *p))
-    };
-    let ch = pick.ok_or_else(|| {
-        let names: Vec<String> = chans.iter().map(|c| c.name.to_string()).collect();
-        ErrorKind::Unsupported(format!("no depth channel among {names:?}"))
-    })?;
     let (width, height) = (layer.size.0, layer.size.1);
-    let (half, data) = match &ch.sample_data {
-        FlatSamples::F16(v) => (true, v.iter().map(|x| x.to_f32()).collect::<Vec<f32>>()),
-        FlatSamples::F32(v) => (false, v.clone()),
+    let mut chans = layer.channel_data.list.into_vec();
+    let pick = if chans.len() == 1 {
+        Some(0)
+    } else {
+        PREFERRED.iter().find_map(|p| chans.iter().position(|c| c.name.to_string() == *p))
+    };
+    let Some(i) = pick else {
+        let names: Vec<String> = chans.iter().map(|c| c.name.to_string()).collect();
+        return Err(ErrorKind::Unsupported(format!("no depth channel among {names:?}")));
+    };
+    let ch = chans.swap_remove(i);
+    let (half, data) = match ch.sample_data {
+        FlatSamples::F16(v) => {
+            let mut out = vec![0f32; v.len()];
+            // F16C-vectorised where the CPU has it; the same values as `f16::to_f32`.
+            half::slice::HalfFloatSliceExt::convert_to_f32_slice(v.as_slice(), &mut out);
+            (true, out)
+        }
+        FlatSamples::F32(v) => (false, v),
         FlatSamples::U32(_) => return Err(ErrorKind::Unsupported("u32 EXR channel".into())),
     };
     if data.len() != width * height {

@@ -144,7 +144,16 @@ pub fn read_frame_annotations(
     limits: &Limits,
 ) -> Result<Vec<FrameAnnotation>, FormatError> {
     let bytes = read_file(path, Format::Jgz, limits)?;
-    let v: Vec<FrameAnnotation> = parse_jgz(&bytes, limits).with_path(path, Format::Jgz)?;
+    parse_frame_annotations(&bytes, path, limits)
+}
+
+/// Parses the bytes of `frame_annotations.jgz` read from `path` (named in errors).
+pub fn parse_frame_annotations(
+    bytes: &[u8],
+    path: &Path,
+    limits: &Limits,
+) -> Result<Vec<FrameAnnotation>, FormatError> {
+    let v: Vec<FrameAnnotation> = parse_jgz(bytes, limits).with_path(path, Format::Jgz)?;
     limits.check_items("frame annotations", v.len() as u64).with_path(path, Format::Jgz)?;
     Ok(v)
 }

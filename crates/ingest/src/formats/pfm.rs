@@ -94,12 +94,16 @@ pub fn parse_pfm(buf: &[u8], limits: &Limits) -> Result<PfmImage, ErrorKind> {
     let little_endian = scale < 0.0;
     let (w, h) = (width as usize, height as usize);
     let row = w * channels;
-    let mut out = Vec::with_capacity(w * h * channels);
+    let mut out = vec![0f32; w * h * channels];
     // File row 0 is the bottom image row.
-    for r in (0..h).rev() {
-        for c in data[r * row * 4..(r + 1) * row * 4].chunks_exact(4) {
-            let b = [c[0], c[1], c[2], c[3]];
-            out.push(if little_endian { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) });
+    if row > 0 {
+        for (dst, src) in out.chunks_exact_mut(row).zip(data.chunks_exact(row * 4).rev()) {
+            let pairs = dst.iter_mut().zip(src.chunks_exact(4));
+            if little_endian {
+                pairs.for_each(|(d, c)| *d = f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+            } else {
+                pairs.for_each(|(d, c)| *d = f32::from_be_bytes([c[0], c[1], c[2], c[3]]));
+            }
         }
     }
     Ok(PfmImage { width: w, height: h, channels, scale: scale.abs(), little_endian, data: out })

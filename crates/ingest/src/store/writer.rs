@@ -72,6 +72,31 @@ pub fn relative_source(path: &Path, root: &Path) -> String {
         .join("/")
 }
 
+/// The view schema, built once (every record of every store uses it).
+fn cached_view_schema() -> &'static geloc_shard::Schema {
+    static SCHEMA: std::sync::OnceLock<geloc_shard::Schema> = std::sync::OnceLock::new();
+    SCHEMA.get_or_init(view_schema)
+}
+
+/// The little-endian bytes of a depth map (the `depth` field's raw payload, as
+/// `RecordBuilder::array` would encode it) in one pass that also checks every value is
+/// finite and >= 0; on failure, the first offending value. Written so that the compiler
+/// vectorises both the check and the copy (the store writer's hot loop for large maps).
+fn depth_le_bytes(data: &[f32]) -> Result<Vec<u8>, f32> {
+    let mut out = vec![0u8; data.len() * 4];
+    let mut ok = true;
+    for (o, v) in out.chunks_exact_mut(4).zip(data) {
+        // NaN fails both comparisons; +inf fails the second.
+        ok &= (*v >= 0.0) & (*v < f32::INFINITY);
+        o.copy_from_slice(&v.to_le_bytes());
+    }
+    if ok {
+        Ok(out)
+    } else {
+        Err(data.iter().copied().find(|v| !v.is_finite() || *v < 0.0).unwrap_or(f32::NAN))
+    }
+}
+
 /// Encode one view. `params` is the manifest's preprocessing table (JSON), recorded in every
 /// record's `preprocessing` field; `root` makes `source` relative.
 pub fn encode_view(
@@ -104,7 +129,7 @@ pub fn encode_view(
         }
         _ => (view.rgb.bytes.clone(), source_enc, "source".to_owned()),
     };
-    let (dshape, ddata): ([u32; 2], &[f32]) = match &view.depth {
+    let (dshape, dbytes): ([u32; 2], Vec<u8>) = match &view.depth {
         Some(d) => {
             if (d.width(), d.height()) != (view.width as usize, view.height as usize) {
                 let m = format!(
@@ -122,17 +147,16 @@ pub fn encode_view(
                     "depth given with source none".into(),
                 ));
             }
-            if let Some(bad) = d.data().iter().find(|v| !v.is_finite() || **v < 0.0) {
-                return Err(enc_err("invalid_depth", format!("depth value {bad}")));
-            }
-            ([view.height, view.width], d.data())
+            let bytes = depth_le_bytes(d.data())
+                .map_err(|bad| enc_err("invalid_depth", format!("depth value {bad}")))?;
+            ([view.height, view.width], bytes)
         }
         None => {
             if view.depth_source != DepthSource::None {
                 let m = format!("no depth but source {:?}", view.depth_source);
                 return Err(enc_err("depth_source_mismatch", m));
             }
-            ([0, 0], &[])
+            ([0, 0], Vec::new())
         }
     };
     let k = view.intrinsics;
@@ -148,17 +172,17 @@ pub fn encode_view(
         return Err(enc_err("invalid_pose", "non-finite world_from_cam".into()));
     }
     let pre = serde_json::json!({ "rgb": rgb_op, "params": params }).to_string();
-    let schema = view_schema();
+    let schema = cached_view_schema();
     let built = (|| {
-        let mut b = RecordBuilder::new(&schema, key.clone());
+        let mut b = RecordBuilder::new(schema, key.clone());
         b.utf8("dataset", view.dataset)?
             .utf8("scene", &view.scene)?
             .utf8("frame_id", &view.frame_id)?
-            .bytes("rgb", &rgb)?
+            .raw("rgb", &[], rgb)?
             .utf8("rgb_encoding", enc.name())?
             .array("width", &[], &[view.width])?
             .array("height", &[], &[view.height])?
-            .array("depth", &dshape, ddata)?
+            .raw("depth", &dshape, dbytes)?
             .array("intrinsics", &[4], &[k.fx, k.fy, k.cx, k.cy])?
             .array("world_from_cam", &[16], &pose)?
             .array("metric", &[], &[u8::from(view.metric)])?
@@ -366,4 +390,34 @@ pub fn write_atomic(path: &Path, bytes: &[u8], fsync: bool) -> Result<(), StoreE
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_bytes_match_the_typed_encoding_and_name_the_first_bad_value() {
+        // Odd length (a vector remainder), signed zero, subnormal, large values.
+        let d: Vec<f32> = (0..1037)
+            .map(|i| match i % 5 {
+                0 => 0.0,
+                1 => -0.0,
+                2 => f32::MIN_POSITIVE / 4.0,
+                3 => 1e30,
+                _ => i as f32 * 0.37,
+            })
+            .collect();
+        let mut typed = Vec::new();
+        <f32 as geloc_shard::Element>::extend_le(&d, &mut typed);
+        assert_eq!(depth_le_bytes(&d).unwrap(), typed);
+        assert_eq!(depth_le_bytes(&[]).unwrap(), Vec::<u8>::new());
+        for (bad, at) in [(f32::NAN, 3), (-1.5, 1000), (f32::INFINITY, 0), (f32::NEG_INFINITY, 7)] {
+            let mut v = d.clone();
+            v[at] = bad;
+            v[1030] = -7.0; // a later bad value must not be the one reported
+            let got = depth_le_bytes(&v).unwrap_err();
+            assert!(got.to_bits() == bad.to_bits() || (bad.is_nan() && got.is_nan()), "{got}");
+        }
+    }
 }
