@@ -282,19 +282,35 @@ fn interp_depth(view: &GridView, u: f64, v: f64, edge_ratio: f64) -> Option<f64>
 
 /// Depth of `view`'s grid cell holding pixel (u, v), the trainer's lookup
 /// (`geloc_train::correspondences`: cell `(floor(v + 0.5) / 8, floor(u + 0.5) / 8)`); `None`
-/// outside the image or at an invalid cell.
-fn cell_depth(view: &GridView, u: f64, v: f64) -> Option<f64> {
+/// outside the image, at an invalid cell, or at a depth edge: a valid neighbour cell (of the
+/// 3 x 3 around it) whose depth differs by more than `edge_ratio` (the sparse analogue of
+/// the four-corner edge test: the cell's point may lie on the other side of the edge).
+fn cell_depth(view: &GridView, u: f64, v: f64, edge_ratio: f64) -> Option<f64> {
     let (pu, pv) = ((u + 0.5).floor(), (v + 0.5).floor());
     if !(pu >= 0.0 && pv >= 0.0 && pu < view.width as f64 && pv < view.height as f64) {
         return None;
     }
+    let (rows, cols) = (view.rows, view.cols);
     let (r, c) = (
-        ((pv as usize) / 8).min(view.rows.checked_sub(1)?),
-        ((pu as usize) / 8).min(view.cols.checked_sub(1)?),
+        ((pv as usize) / 8).min(rows.checked_sub(1)?),
+        ((pu as usize) / 8).min(cols.checked_sub(1)?),
     );
-    let i = r * view.cols + c;
-    let z = view.points.get(i)?[2];
-    (*view.valid.get(i)? && z > 0.0).then_some(z)
+    let depth_at = |r: usize, c: usize| {
+        let i = r * cols + c;
+        let z = view.points.get(i)?[2];
+        (*view.valid.get(i)? && z > 0.0).then_some(z)
+    };
+    let z = depth_at(r, c)?;
+    for nr in r.saturating_sub(1)..=(r + 1).min(rows - 1) {
+        for nc in c.saturating_sub(1)..=(c + 1).min(cols - 1) {
+            if let Some(n) = depth_at(nr, nc) {
+                if n > edge_ratio * z || z > edge_ratio * n {
+                    return None;
+                }
+            }
+        }
+    }
+    Some(z)
 }
 
 /// One direction's depth test; `sparse_dst`: the destination's depth is sparse (see
@@ -318,7 +334,7 @@ fn direction(
         let q = pose.apply(&Point3::new(p[0], p[1], p[2]));
         let Some(px) = dst.k.project(&q) else { continue };
         let depth = if sparse_dst {
-            cell_depth(dst, px.x, px.y)
+            cell_depth(dst, px.x, px.y, t.edge_ratio)
         } else {
             interp_depth(dst, px.x, px.y, t.edge_ratio)
         };
@@ -420,7 +436,11 @@ pub fn check_pair(
     if out.in_grid_ab.min(out.in_grid_ba) < t.min_overlap {
         set(Flag::LowOverlap);
     }
-    let median_applies = out.overlap_ab.min(out.overlap_ba) >= t.min_overlap_for_median;
+    // The per-cell test of sparse depth compares a point with another lidar point up to half a
+    // cell away: its error says how much the surface tilts over 4 px, not how precise the
+    // depth is, so the median-precision criterion needs dense depth in both views.
+    let median_applies =
+        dense_a && dense_b && out.overlap_ab.min(out.overlap_ba) >= t.min_overlap_for_median;
     if decided >= t.min_tested
         && (out.depth_consistency < t.min_consistency
             || (median_applies && !(out.median_rel_depth_err <= t.max_median_rel_err)))
