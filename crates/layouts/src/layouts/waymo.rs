@@ -6,8 +6,8 @@
 //! `LaserCalibration`s), `timestamp_micros`, `pose` (vehicle→global at the lidar sweep), five
 //! `CameraImage`s (JPEG, per-image vehicle→global `pose`, timing) and two `Laser`s with
 //! zlib-compressed `MatrixFloat` range images `[H, W, 4]` (range m, intensity, elongation,
-//! no-label-zone; range −1 = no return) for both returns. The TOP lidar has 32 explicit,
-//! non-uniform `beam_inclinations` and a per-pixel pose image `[H, W, 6]` (roll, pitch, yaw,
+//! no-label-zone; range −1 = no return) for both returns. The TOP lidar
+//! ([`top_shape`]) has 64 explicit, non-uniform `beam_inclinations` and a per-pixel pose image `[H, W, 6]` (roll, pitch, yaw,
 //! x, y, z; vehicle→global, rotation `Rz(yaw) Ry(pitch) Rx(roll)`) that moves during the
 //! sweep; the FRONT lidar uses the uniform `[min, max]` inclinations and `Frame.pose`.
 //!
@@ -56,8 +56,16 @@ pub struct Waymo;
 /// Cameras per frame (FRONT, FRONT_LEFT, FRONT_RIGHT, SIDE_LEFT, SIDE_RIGHT = 1..=5, the
 /// order of the Drive rig's cameras).
 pub const CAMERAS: usize = 5;
-/// TOP lidar range image rows and columns.
-pub const TOP_SHAPE: (usize, usize) = (32, 720);
+/// TOP lidar beams (range image rows), as Waymo's.
+pub const TOP_ROWS: usize = 64;
+
+/// TOP lidar range image rows and columns for camera images `width` pixels wide: Waymo's 64
+/// beams, and its 2650 columns scaled from DUSt3R's 512-pixel processed width
+/// (`ceil(2650 width / 512)`, at least 360): the same lidar points per image pixel as
+/// DUSt3R's Waymo data at any synthetic image size.
+pub fn top_shape(width: usize) -> (usize, usize) {
+    (TOP_ROWS, (2650 * width).div_ceil(512).max(360))
+}
 /// FRONT lidar range image rows and columns.
 pub const FRONT_SHAPE: (usize, usize) = (16, 240);
 /// Maximum ranges (m) of the TOP and FRONT lidars.
@@ -171,8 +179,9 @@ struct Lidar {
     pixel_pose: bool,
 }
 
-fn lidars() -> [Lidar; 2] {
-    let (h, _) = TOP_SHAPE;
+fn lidars(width: usize) -> [Lidar; 2] {
+    let top = top_shape(width);
+    let h = top.0;
     let top_incl: Vec<f64> =
         (0..h).map(|k| -0.31 + 0.35 * (k as f64 / (h - 1) as f64).powf(1.3)).collect();
     let (fh, _) = FRONT_SHAPE;
@@ -182,7 +191,7 @@ fn lidars() -> [Lidar; 2] {
     [
         Lidar {
             name: 1,
-            shape: TOP_SHAPE,
+            shape: top,
             max_range: MAX_RANGE.0,
             incl: top_incl,
             explicit: true,
@@ -359,7 +368,7 @@ fn write_segment(spec: &LayoutSpec, k: usize, out: &Path) -> Result<usize, Layou
     let frames = scene.render_all()?;
     let n_steps = frames.len() / CAMERAS;
     let distortion = if k % 2 == 1 { DISTORTION } else { [0.0; 5] };
-    let lidars = lidars();
+    let lidars = lidars(frames[0].width);
     let (v0, _) = vehicle_pose(&frames[0]);
     let v0_inv = rigid_inv(&v0);
     let extrinsics: Vec<Matrix4<f64>> =

@@ -1,6 +1,7 @@
 //! Outdoor drive (Waymo): a street along world +x lined with buildings, trees and parked cars;
 //! a car drives in the right lane with five roof cameras (front, front-left, front-right,
-//! side-left, side-right). Frame `i` is camera `i % 5` at time step `i / 5`.
+//! side-left, side-right) at distinct mount points (`OFFSETS`). Frame `i` is camera
+//! `i % 5` at time step `i / 5`; the car moves 1.0-1.5 m per step.
 //!
 //! Far street ends are visible, so some depths exceed 65.535 m (the 16-bit millimetre PNG
 //! limit) and the sky is visible above the buildings.
@@ -21,6 +22,16 @@ const ROAD_HALF: f64 = 4.0;
 /// Camera yaw offsets (radians, left = +) and horizontal fields of view (degrees).
 const MOUNTS: [(f64, f64); 5] =
     [(0.0, 50.0), (0.785, 50.0), (-0.785, 50.0), (1.571, 60.0), (-1.571, 60.0)];
+/// Camera centres in the car frame (x forward, y left, z up; metres): five distinct mounts
+/// around the roof front, as Waymo's cameras have distinct extrinsic translations, so every
+/// two cameras of one time step have a baseline (0.35 m to 1.25 m).
+const OFFSETS: [Vector3<f64>; 5] = [
+    Vector3::new(1.5, 0.0, 2.0),
+    Vector3::new(1.35, 0.35, 2.0),
+    Vector3::new(1.35, -0.35, 2.0),
+    Vector3::new(1.0, 0.9, 2.0),
+    Vector3::new(1.0, -0.9, 2.0),
+];
 
 pub(super) fn build(
     spec: &SceneSpec,
@@ -122,11 +133,7 @@ pub(super) fn build(
         let car = Point3::new(x_start + speed * s, lane_y + 0.2 * (0.15 * s).sin(), 0.0);
         let car_yaw = 0.03 * (0.15 * s).cos();
         let (mount_yaw, _) = MOUNTS[cam];
-        let offset = if cam == 0 {
-            Vector3::new(1.5, 0.0, 2.0)
-        } else {
-            Vector3::new(1.0, 0.9 * mount_yaw.signum(), 2.0)
-        };
+        let offset = OFFSETS[cam];
         let (sy, cy) = car_yaw.sin_cos();
         let eye = car
             + Vector3::new(cy * offset.x - sy * offset.y, sy * offset.x + cy * offset.y, offset.z);
