@@ -3,15 +3,19 @@
 Reads the layout written by `cargo run --example bench_reader` (DIR/dust3r): per view a JPEG,
 a 16-bit depth PNG (millimetres) and an npz with K and camera-to-world (this script writes the
 npz files from cameras.json first, outside the timed loop). For every pair it does what a
-DUSt3R-family dataset `__getitem__` does per view: open the JPEG (PIL), the depth PNG and the
+DUSt3R-family dataset `__getitem__` does per view: open the JPEG, the depth PNG and the
 npz, `_crop_resize_if_necessary` (principal-point crop, PIL LANCZOS resize to cover 512x384
 with DUSt3R's `+ 1e-8` scale, centre crop; depth with NEAREST), unproject the full depth map
 to camera-frame points (`depthmap_to_camera_coordinates`), then takes the stride-8 grid
 (pixel 8c+4, 8r+4) and forms the ground-truth correspondences of view 1 in view 2 with the
 stride-8 depth test (the same definition as the Rust reader). Prints pairs per second of one
-process on one core (numpy threads pinned to 1 by the calling script).
+process on one core (numpy threads pinned to 1 by the calling script): medians of `rounds`
+rounds after a warm-up round, in wall time and in process CPU time.
 
-Usage: python dust3r_loader.py DIR [max_pairs] [rounds]
+`io` = cv2 (default, what DUSt3R does: `imread_cv2` for the JPEG and the depth PNG,
+`cv2.resize` INTER_NEAREST for depth, PIL for the image crop/resize) or pil (PIL for all).
+
+Usage: python dust3r_loader.py DIR [max_pairs] [rounds] [io]
 """
 
 import json
@@ -22,7 +26,15 @@ import time
 import numpy as np
 from PIL import Image
 
+try:  # DUSt3R reads images and depth with OpenCV (imread_cv2) and resizes depth with it
+    import cv2
+
+    cv2.setNumThreads(1)
+except ImportError:  # PIL-only variant still runs
+    cv2 = None
+
 RES = (512, 384)
+IO = "cv2"  # set by main(): "cv2" (DUSt3R's choice) or "pil"
 
 
 def write_npz(d):
@@ -50,7 +62,10 @@ def crop_resize(img, depth, K, res=RES):
     s = max(tw / W, th / H) + 1e-8
     nw, nh = int(np.floor(W * s)), int(np.floor(H * s))
     img = img.resize((nw, nh), Image.LANCZOS if s < 1 else Image.BICUBIC)
-    depth = np.asarray(Image.fromarray(depth).resize((nw, nh), Image.NEAREST))
+    if IO == "cv2":  # cropping.rescale_image_depthmap
+        depth = cv2.resize(depth, (nw, nh), fx=s, fy=s, interpolation=cv2.INTER_NEAREST)
+    else:
+        depth = np.asarray(Image.fromarray(depth).resize((nw, nh), Image.NEAREST))
     K[:2] *= s
     l, t = (nw - tw) // 2, (nh - th) // 2
     img = img.crop((l, t, l + tw, t + th))
@@ -61,8 +76,14 @@ def crop_resize(img, depth, K, res=RES):
 
 
 def load_view(d, stem):
-    img = Image.open(os.path.join(d, stem + ".jpg")).convert("RGB")
-    depth = np.asarray(Image.open(os.path.join(d, stem + ".depth.png"))).astype(np.float32) / 1000.0
+    if IO == "cv2":  # dust3r.utils.image.imread_cv2, then PIL as _crop_resize_if_necessary
+        bgr = cv2.imread(os.path.join(d, stem + ".jpg"), cv2.IMREAD_COLOR)
+        img = Image.fromarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+        raw = cv2.imread(os.path.join(d, stem + ".depth.png"), cv2.IMREAD_UNCHANGED)
+    else:
+        img = Image.open(os.path.join(d, stem + ".jpg")).convert("RGB")
+        raw = np.asarray(Image.open(os.path.join(d, stem + ".depth.png")))
+    depth = raw.astype(np.float32) / 1000.0
     cam = np.load(os.path.join(d, stem + ".npz"))
     K, pose = cam["intrinsics"], cam["camera_pose"]
     img, depth, K = crop_resize(img, depth, K)
@@ -96,35 +117,65 @@ def correspondences(pts1, valid1, K2, pts2, valid2, c21, rel_tol=0.05):
     return np.stack([u, v], -1), inside, ok
 
 
+def median(v):
+    v = sorted(v)
+    n = len(v)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
+
+
+def timed(rounds, f):
+    """Median (wall, CPU) rates of `rounds` runs of f (which returns how many pairs it did).
+
+    CPU = process_time (user + system of this process): the per-core rate under load."""
+    wall, cpu = [], []
+    for _ in range(rounds):
+        t, c = time.perf_counter(), time.process_time()
+        n = f()
+        wall.append(n / (time.perf_counter() - t))
+        cpu.append(n / max(time.process_time() - c, 1e-9))
+    return median(wall), median(cpu)
+
+
 def main():
     d = sys.argv[1]
     max_pairs = int(sys.argv[2]) if len(sys.argv) > 2 else 10**9
-    rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 1
+    rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 3
+    global IO
+    IO = sys.argv[4] if len(sys.argv) > 4 else ("cv2" if cv2 is not None else "pil")
+    if IO not in ("cv2", "pil") or (IO == "cv2" and cv2 is None):
+        sys.exit(f"io {IO!r}: expected cv2 (needs opencv-python-headless) or pil")
     write_npz(d)
     pairs = json.load(open(os.path.join(d, "pairs.json")))[:max_pairs]
-    total = 0
-    t = time.perf_counter()
-    for _ in range(rounds):
+    total = [0]
+
+    def loader():
         for a, b in pairs:
             rgb1, p1, v1, K1, w1 = load_view(d, a)
             rgb2, p2, v2, K2, w2 = load_view(d, b)
             c21 = np.linalg.inv(w2.astype(np.float64)) @ w1.astype(np.float64)
             c12 = np.linalg.inv(c21)
             _, _, ok = correspondences(p1, v1, K2, p2, v2, c21)
-            total += int(ok.sum()) + int(c12[0, 0] > 2)
-    dt = time.perf_counter() - t
-    n = len(pairs) * rounds
+            total[0] += int(ok.sum()) + int(c12[0, 0] > 2)
+        return len(pairs)
+
     # Diagnostic, not the baseline: PIL (libjpeg-turbo) decoding only the two JPEGs of each
     # pair, to compare its decoder with the Rust reader's on the same files.
-    t = time.perf_counter()
-    for _ in range(rounds):
+    def decode_only():
         for a, b in pairs:
             for stem in (a, b):
                 with open(os.path.join(d, stem + ".jpg"), "rb") as f:
-                    total += int(np.asarray(Image.open(f).convert("RGB"))[100, 100, 0])
-    pil = n / (time.perf_counter() - t)
-    print(json.dumps({"python_pairs": n, "python_pairs_per_s_1core": round(n / dt, 2),
-                      "pil_jpeg_decode_only_pairs_per_s_1core": round(pil, 2), "checksum": total}))
+                    total[0] += int(np.asarray(Image.open(f).convert("RGB"))[100, 100, 0])
+        return len(pairs)
+
+    loader()  # warm-up (page cache, imports)
+    py = timed(rounds, loader)
+    pil = timed(rounds, decode_only)
+    print(json.dumps({"python_io": IO, "python_pairs": len(pairs), "python_rounds": rounds,
+                      "python_pairs_per_s_1core": round(py[0], 2),
+                      "python_pairs_per_cpu_s_1core": round(py[1], 2),
+                      "pil_jpeg_decode_only_pairs_per_cpu_s_1core": round(pil[1], 2),
+                      "python_loadavg_end": " ".join(open("/proc/loadavg").read().split()[:3]),
+                      "checksum": total[0]}))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@
 //! they hold exactly the views this input puts first, and continues after them.
 
 use std::collections::BTreeMap;
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use geloc_core::resolution::apply::{apply_plan_depth, apply_plan_rgb};
@@ -38,8 +37,11 @@ pub struct BuildOptions {
     pub policy: CoverPolicy,
     /// Points precision (default f32).
     pub points: PointsDType,
-    /// JPEG quality 1..=100 of the canonical images (default 95).
+    /// JPEG quality 1..=100 of the canonical images (default 90, as DUSt3R's own MegaDepth
+    /// preprocessing writes; docs/TRAINING_SHARDS.md).
     pub jpeg_quality: u8,
+    /// Chroma subsampling of the canonical images (default 4:2:0; docs/TRAINING_SHARDS.md).
+    pub jpeg_subsampling: crate::jpeg::Subsampling,
     /// Partition `(i, n)`: build only scenes with `xxh3(scene) % n == i` (default (0, 1)).
     pub partition: (u64, u64),
     /// Depth range of valid points.
@@ -48,12 +50,20 @@ pub struct BuildOptions {
     pub set: SetOptions,
 }
 
+impl BuildOptions {
+    /// The JPEG settings of the canonical images.
+    pub fn jpeg(&self) -> crate::jpeg::JpegSettings {
+        crate::jpeg::JpegSettings { quality: self.jpeg_quality, subsampling: self.jpeg_subsampling }
+    }
+}
+
 impl Default for BuildOptions {
     fn default() -> Self {
         Self {
             policy: CoverPolicy::default(),
             points: PointsDType::default(),
-            jpeg_quality: 95,
+            jpeg_quality: crate::jpeg::JpegSettings::default().quality,
+            jpeg_subsampling: crate::jpeg::Subsampling::default(),
             partition: (0, 1),
             unproject: UnprojectConfig::default(),
             set: SetOptions { prefix: "train".into(), ..SetOptions::default() },
@@ -305,14 +315,11 @@ fn make_record(
     let rgb = apply_plan_rgb(&v.rgb, v.width, v.height, &plan, Filter::dust3r(plan.rescale.scale))?;
     let (w, h) = plan.output_size();
     let k = plan.intrinsics;
-    let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(Cursor::new(&mut jpeg), opts.jpeg_quality)
-        .encode(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
-        .map_err(|e| TrainError::Jpeg {
-            shard: "<build>".into(),
-            record: 0,
-            detail: format!("{key}: {e}"),
-        })?;
+    let jpeg = crate::jpeg::encode_rgb(&rgb, w, h, &opts.jpeg()).map_err(|e| TrainError::Jpeg {
+        shard: "<build>".into(),
+        record: 0,
+        detail: format!("{key}: {e}"),
+    })?;
     let (points, valid, dims) = match &v.depth {
         Some(d) => {
             let dc = apply_plan_depth(d, &plan)?;
@@ -355,6 +362,7 @@ fn make_record(
             plan.final_crop.height,
         ],
         jpeg_quality: opts.jpeg_quality,
+        jpeg_subsampling: opts.jpeg_subsampling.name().into(),
     };
     let meta = serde_json::to_string(&meta)
         .map_err(|e| TrainError::Source { key: key.into(), detail: format!("meta: {e}") })?;

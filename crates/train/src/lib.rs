@@ -3,7 +3,8 @@
 //!
 //! * [`layout`]: the canonical stored image of a view and the exact crop rule per bucket,
 //!   [`CoverPolicy`] for views whose aspect ratio does not match a bucket.
-//! * [`schema`]: the record schema on the geloc-shard container.
+//! * [`schema`]: the record schema on the geloc-shard container; [`jpeg`]: the canonical
+//!   images' JPEG codec ([`JpegSettings`]: quality and chroma subsampling).
 //! * [`source`]: what the builder reads ([`ViewSource`], [`PairSource`]); [`store_source`]:
 //!   the geloc-ingest view stores as a [`ViewSource`]; [`pair_table`]: parquet pair tables as a
 //!   [`PairSource`];
@@ -22,6 +23,7 @@ pub mod batch;
 pub mod build;
 pub mod corr;
 pub mod error;
+pub mod jpeg;
 pub mod layout;
 pub mod merge;
 pub mod pair_table;
@@ -35,6 +37,7 @@ pub use batch::PairBatch;
 pub use build::{build, partition_of, BuildOptions, BuildSummary};
 pub use corr::{correspondences, Correspondences, Grid};
 pub use error::TrainError;
+pub use jpeg::{JpegSettings, Subsampling};
 pub use layout::{CoverPolicy, SHORT_SIDES};
 pub use reader::{PairSample, TrainSet, ViewInfo, ViewSample};
 pub use schema::{train_schema, PointsDType, ViewMeta, SCHEMA_NAME};

@@ -8,14 +8,12 @@
 //! `cx -= left`, `cy -= top`.
 
 use std::borrow::Cow;
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use geloc_core::resolution::CropBox;
 use geloc_core::{Bucket, Cam1FromCam2, Cam2FromCam1, Intrinsics, WorldFromCam};
 use geloc_corr3d2d::DepthTestConfig;
 use geloc_shard::{DType, ReadOptions, Record, ShardSet};
-use image::ImageDecoder;
 use nalgebra::Matrix4;
 
 use crate::corr::{correspondences, Correspondences};
@@ -409,19 +407,6 @@ pub(crate) fn decode_crop(
         |detail: String| TrainError::Jpeg { shard: shard.to_path_buf(), record: rec.id(), detail };
     let jf = rec.field_at(f::JPEG)?;
     let bytes = jf.stored();
-    let dec = image::codecs::jpeg::JpegDecoder::new(Cursor::new(bytes))
-        .map_err(|e| jerr(e.to_string()))?;
-    let (w, h) = dec.dimensions();
-    if (w as usize, h as usize) != (info.width, info.height)
-        || dec.color_type() != image::ColorType::Rgb8
-    {
-        return Err(jerr(format!(
-            "{w}x{h} {:?}, expected {}x{} RGB8",
-            dec.color_type(),
-            info.width,
-            info.height
-        )));
-    }
     if out.len() != crop.width * crop.height * 3 {
         return Err(TrainError::Batch(format!(
             "RGB buffer of {} bytes for {}x{}",
@@ -430,11 +415,12 @@ pub(crate) fn decode_crop(
             crop.height
         )));
     }
-    if (crop.width, crop.height) == (info.width, info.height) {
-        return dec.read_image(out).map_err(|e| jerr(e.to_string()));
+    let (w, h) = (info.width, info.height);
+    if (crop.width, crop.height) == (w, h) {
+        return crate::jpeg::decode_rgb_into(bytes, w, h, out).map_err(|e| jerr(e.to_string()));
     }
-    scratch.resize(info.width * info.height * 3, 0);
-    dec.read_image(scratch).map_err(|e| jerr(e.to_string()))?;
+    scratch.resize(w * h * 3, 0);
+    crate::jpeg::decode_rgb_into(bytes, w, h, scratch).map_err(|e| jerr(e.to_string()))?;
     let row = crop.width * 3;
     for r in 0..crop.height {
         let s = ((crop.top + r) * info.width + crop.left) * 3;

@@ -71,4 +71,12 @@ pub struct ViewMeta {
     pub final_crop: [usize; 4],
     /// JPEG quality used to encode the canonical image.
     pub jpeg_quality: u8,
+    /// Chroma subsampling of the canonical image, `"4:2:0"` or `"4:4:4"` (absent in sets
+    /// written before it was recorded, which are all 4:4:4).
+    #[serde(default = "legacy_subsampling")]
+    pub jpeg_subsampling: String,
+}
+
+fn legacy_subsampling() -> String {
+    crate::jpeg::Subsampling::S444.name().into()
 }

@@ -142,7 +142,11 @@ fn rgb_is_the_dust3r_resample_of_the_rendered_frame() {
             }
             let n = (w * h * 3) as f64;
             let (mae, mae_shift) = (err as f64 / n, shifted as f64 / n);
-            assert!(mae < 3.0, "{key} {short}: JPEG mean abs error {mae}");
+            // JPEG error bound by the recorded chroma subsampling: 4:2:0 halves the chroma
+            // resolution of these synthetic textures (mean abs error measured up to 4.1 at the
+            // default q90 4:2:0, up to 3.3 at q95 4:2:0; below 3 at q95 4:4:4).
+            let bound = if v.info.meta.jpeg_subsampling == "4:4:4" { 3.0 } else { 5.0 };
+            assert!(mae < bound, "{key} {short}: JPEG mean abs error {mae}");
             assert!(
                 mae < mae_shift,
                 "{key} {short}: a 1-pixel shift fits better ({mae} vs {mae_shift})"
