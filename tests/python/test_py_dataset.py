@@ -367,3 +367,24 @@ def test_buffer_pool_starts_empty_after_fork_and_can_be_disabled():
     )
     env = dict(os.environ, GELOC_POOL_MB="0")
     subprocess.run([sys.executable, "-c", code, manifest], env=env, check=True)
+
+
+def _parallel_calls_in_child(args):
+    manifest, pairs = args
+    r = geloc.Reader(manifest)
+    b = r.read_view_batch(pairs, 288)
+    p = r.read_pairs(pairs, 288)
+    return int(b["corr_valid"].sum()), int(p["corr_depth_ok"].sum())
+
+
+def test_parallel_reads_work_in_forked_children_after_the_parent_used_them():
+    """The parent ran batched (rayon) reads before forking; the children's batched reads must
+    not wait on the parent's threads, which a forked child does not have."""
+    manifest, _, _ = synthetic_set()
+    reader = geloc.Reader(manifest)
+    pairs = [(i, i + 1) for i in range(0, 8)]
+    want = _parallel_calls_in_child((manifest, pairs))
+    reader.read_view_batch(pairs, 288)  # the parent's pool exists and has run work
+    with mp.get_context("fork").Pool(2) as pool:
+        res = pool.map_async(_parallel_calls_in_child, [(manifest, pairs)] * 4)
+        assert res.get(timeout=120) == [want] * 4

@@ -149,7 +149,8 @@ impl Reader {
         b.points1 = pool::take(py, n * g * 3);
         b.points2 = pool::take(py, n * g * 3);
         b.corr_pixels = pool::take(py, n * g * 2);
-        py.allow_threads(|| self.set.read_pairs(&pairs, &cfg, &mut b))
+        let threads = crate::threads::pool(py)?;
+        py.allow_threads(|| threads.install(|| self.set.read_pairs(&pairs, &cfg, &mut b)))
             .map_err(|e| train_err(py, e))?;
         let d = PyDict::new(py);
         d.set_item("rgb1", pool::array(py, b.rgb1, &[n, px * 3])?)?;

@@ -392,13 +392,16 @@ fn weighted_ransac_pnp<'py>(
                 .map_err(|e| prefix(py, e, i))?,
             );
         }
+        let threads = crate::threads::pool(py)?;
         let res: Vec<Result<PnpResult, String>> = py.allow_threads(|| {
             use rayon::prelude::*;
-            probs
-                .par_iter()
-                .enumerate()
-                .map(|(i, p)| solve_one(p, &cfg, problem_seed(seed, i as u64)))
-                .collect()
+            threads.install(|| {
+                probs
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, p)| solve_one(p, &cfg, problem_seed(seed, i as u64)))
+                    .collect()
+            })
         });
         let out = PyList::empty(py);
         for (i, r) in res.into_iter().enumerate() {

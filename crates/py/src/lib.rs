@@ -8,6 +8,7 @@
 //! * [`views`]: `Reader.read_view_batch`, a batch in the dtypes of the DUSt3R view dicts
 //!   (what `PairDataset.__getitems__` slices), and the in-process Rust reference loop of the
 //!   benchmark.
+//! * [`threads`]: the per-process rayon pool (rebuilt after fork) every parallel call uses.
 //! * [`pool`]: recycled output buffers (large arrays return their memory for reuse once
 //!   Python frees them).
 //!
@@ -21,6 +22,7 @@ pub mod data;
 pub mod geometry;
 pub mod plan;
 pub mod pool;
+pub mod threads;
 pub mod views;
 
 /// A `geloc` exception (classes defined in `geloc/_errors.py`: `GelocError` and its

@@ -113,8 +113,9 @@ pub fn read_view_batch<'py>(
         b.points2 = pool::take(py, n * g * 3);
         b.corr_pixels = pool::take(py, n * g * 2);
         let img = [pool::take(py, n * px * 3), pool::take(py, n * px * 3)];
+        let threads = crate::threads::pool(py)?;
         let filled = py
-            .allow_threads(|| fill(reader, &pairs, &cfg, b, img))
+            .allow_threads(|| threads.install(|| fill(reader, &pairs, &cfg, b, img)))
             .map_err(|e| train_err(py, e))?;
         let Filled { b, img: [img1, img2], meta } = filled;
         let d = PyDict::new(py);
@@ -190,13 +191,16 @@ fn _rust_read_pairs_loop(
     let cap = batches.iter().map(Vec::len).max().unwrap_or(0);
     let mut b = PairBatch::new(short, cap).map_err(|e| train_err(py, e))?;
     let set = reader.get().set();
+    let threads = crate::threads::pool(py)?;
     py.allow_threads(|| {
-        let mut n = 0;
-        for chunk in &batches {
-            set.read_pairs(chunk, &cfg, &mut b)?;
-            n += b.len;
-        }
-        Ok(n)
+        threads.install(|| {
+            let mut n = 0;
+            for chunk in &batches {
+                set.read_pairs(chunk, &cfg, &mut b)?;
+                n += b.len;
+            }
+            Ok(n)
+        })
     })
     .map_err(|e| train_err(py, e))
 }
