@@ -36,7 +36,7 @@ use crate::plan::{Catalog, SourcePairs};
 use crate::PairsError;
 
 /// Rows per parquet row group (also the most rows a [`TableWriter`] holds in memory).
-pub const ROW_GROUP: usize = 1 << 16;
+pub const ROW_GROUP: usize = 1 << 13;
 
 /// The parquet schema of a pair table.
 pub const SCHEMA: &str = "message geloc_pairs_v1 {
