@@ -49,10 +49,11 @@ impl Buf {
     }
 }
 
-/// Whether a free buffer of `capacity` elements serves a request for `len` (it may be up to
-/// twice as large: batches of one run differ in size, the last one of an epoch is smaller).
+/// Whether a free buffer of `capacity` elements serves a request for `len`: any larger one
+/// does (the smallest is taken), so batches of different sizes share buffers and the pool
+/// holds about as many buffers as there are batches alive at once, not one per batch size.
 fn fits(capacity: usize, len: usize) -> bool {
-    capacity >= len && capacity / 2 <= len
+    capacity >= len
 }
 
 /// Element types the pool recycles.
