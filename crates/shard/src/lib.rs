@@ -5,6 +5,8 @@
 //!   the [`Limits`] that bound every declared length.
 //! * [`record`]: record values ([`OwnedRecord`], [`RecordBuilder`], [`Element`]) and their
 //!   encoding.
+//! * [`encoded`]: encoding a record outside the writer ([`RecordEncoder`],
+//!   [`EncodedRecord`]), e.g. on worker threads, for [`ShardSetWriter::push_encoded`].
 //! * [`writer`]: one shard file ([`ShardWriter`]); [`set_writer`]: a directory of shards with
 //!   rollover, crash-safe resumption and the manifest ([`ShardSetWriter`]).
 //! * [`reader`]: the memory-mapped, validating reader ([`ShardReader`]) with
@@ -50,6 +52,7 @@
 //! # }
 //! ```
 
+pub mod encoded;
 pub mod error;
 pub mod format;
 pub mod manifest;
@@ -62,6 +65,7 @@ pub mod set_writer;
 pub mod view;
 pub mod writer;
 
+pub use encoded::{EncodedRecord, RecordEncoder};
 pub use error::{Result, ShardError};
 pub use manifest::{verify_manifest, Manifest, ManifestShard, Problem, ShardSet, MANIFEST_NAME};
 pub use reader::{Batch, IndexEntry, ReadOptions, ShardReader, VerifyPolicy, VerifyReport};

@@ -184,6 +184,7 @@ impl<'s> RecordBuilder<'s> {
 
 /// A record encoded as pieces (directory, then payloads), borrowing uncompressed payloads
 /// from the record so that writers copy each byte once.
+#[derive(Clone, PartialEq, Eq)]
 pub(crate) struct Encoded<'r> {
     dir: Vec<u8>,
     payloads: Vec<std::borrow::Cow<'r, [u8]>>,
@@ -193,6 +194,18 @@ pub(crate) struct Encoded<'r> {
 const ZEROS: [u8; 8] = [0; 8];
 
 impl<'r> Encoded<'r> {
+    /// Directory, payloads (unpadded) and total length.
+    pub(crate) fn into_parts(self) -> (Vec<u8>, Vec<std::borrow::Cow<'r, [u8]>>, u64) {
+        (self.dir, self.payloads, self.len)
+    }
+    /// Reassemble from [`Encoded::into_parts`] output (payloads may be re-owned).
+    pub(crate) fn from_parts(
+        dir: Vec<u8>,
+        payloads: Vec<std::borrow::Cow<'r, [u8]>>,
+        len: u64,
+    ) -> Self {
+        Encoded { dir, payloads, len }
+    }
     /// Total record length.
     pub fn len(&self) -> u64 {
         self.len

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::encoded::{schema_fingerprint, EncodedRecord, RecordEncoder};
 use crate::error::{Result, ShardError};
 use crate::format::SHARD_EXT;
 use crate::manifest::{Manifest, ManifestShard, MANIFEST_FORMAT, MANIFEST_NAME};
@@ -42,6 +43,8 @@ impl Default for SetOptions {
 /// A record to append: freshly encoded, or stored bytes copied from another shard.
 enum Payload<'e, 'r> {
     Encoded(&'e crate::record::Encoded<'r>),
+    /// Encoded by a [`RecordEncoder`], xxh3 already known.
+    Ready(&'e crate::record::Encoded<'r>, u64),
     Stored(&'e [u8]),
 }
 
@@ -60,6 +63,7 @@ enum Current {
 pub struct ShardSetWriter {
     dir: PathBuf,
     schema: Schema,
+    fingerprint: u64,
     opts: SetOptions,
     kept: Vec<Option<(ShardReader, ShardSummary)>>,
     current: Current,
@@ -127,6 +131,7 @@ impl ShardSetWriter {
         Ok(ShardSetWriter {
             dir,
             schema: schema.clone(),
+            fingerprint: schema_fingerprint(schema),
             opts,
             kept,
             current: Current::None,
@@ -205,6 +210,20 @@ impl ShardSetWriter {
         self.push_payload(&rec.key, Payload::Encoded(&enc))
     }
 
+    /// An encoder for this writer's schema and limits, whose records
+    /// [`ShardSetWriter::push_encoded`] accepts; clone it into worker threads.
+    pub fn encoder(&self) -> Result<RecordEncoder> {
+        RecordEncoder::new(&self.schema, self.opts.limits)
+    }
+
+    /// Append a record encoded by a [`RecordEncoder`] of this writer's schema and limits
+    /// (else an error); the bytes written are those [`ShardSetWriter::push`] writes for the
+    /// record. Only the offset and the index entry are made here.
+    pub fn push_encoded(&mut self, rec: &EncodedRecord) -> Result<()> {
+        rec.check_for(self.fingerprint, &self.opts.limits, &self.dir)?;
+        self.push_payload(rec.key(), Payload::Ready(rec.encoded(), rec.xxh3()))
+    }
+
     /// Append a record read from another shard of the same schema, copying its stored
     /// bytes (checksum verified when it was read) instead of re-encoding it; the result is
     /// byte-identical to pushing the decoded record. Used by [`crate::merge`].
@@ -221,6 +240,7 @@ impl ShardSetWriter {
     fn push_payload(&mut self, key: &str, payload: Payload<'_, '_>) -> Result<()> {
         let (len, xxh3) = match &payload {
             Payload::Encoded(enc) => (enc.len(), enc.xxh3()),
+            Payload::Ready(enc, xxh3) => (enc.len(), *xxh3),
             Payload::Stored(b) => (b.len() as u64, xxhash_rust::xxh3::xxh3_64(b)),
         };
         let (count, data) = match &self.current {
@@ -239,7 +259,7 @@ impl ShardSetWriter {
         }
         match &mut self.current {
             Current::Writing(w) => match payload {
-                Payload::Encoded(enc) => {
+                Payload::Encoded(enc) | Payload::Ready(enc, _) => {
                     w.push_encoded(key, enc, xxh3)?;
                 }
                 Payload::Stored(b) => {

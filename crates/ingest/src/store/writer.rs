@@ -1,13 +1,14 @@
-//! Writing a view store: [`encode_view`] turns a [`RawView`] into a record (pure, run in
-//! parallel by the ingest driver), and [`ViewStoreWriter`] appends records in store order
+//! Writing a view store: [`encode_view`] turns a [`RawView`] into an encoded record (pure,
+//! run in parallel by the ingest driver's worker threads; this is where the depth map is
+//! zstd-compressed and the record hashed, so only compressed records are in flight), and [`ViewStoreWriter`] appends records in store order
 //! to a [`ShardSetWriter`], keeps the scene index, resumes after a crash and writes
 //! `store.json` followed by the shard set's `manifest.json` (the commit point).
 
 use std::path::{Path, PathBuf};
 
 use geloc_shard::{
-    shard_file_name, OwnedRecord, ReadOptions, RecordBuilder, SetOptions, ShardReader,
-    ShardSetWriter,
+    shard_file_name, EncodedRecord, Limits, ReadOptions, RecordBuilder, RecordEncoder, SetOptions,
+    ShardReader, ShardSetWriter,
 };
 use serde::{Deserialize, Serialize};
 
@@ -35,7 +36,7 @@ impl Default for StoreOptions {
     }
 }
 
-/// A view encoded as a store record, ready to push.
+/// A view encoded as a store record (compressed and hashed), ready to push.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct EncodedView {
     /// Adapter name.
@@ -44,8 +45,8 @@ pub struct EncodedView {
     pub scene: String,
     /// Frame id.
     pub frame_id: String,
-    /// The record.
-    pub record: OwnedRecord,
+    /// The record in its stored form.
+    pub record: EncodedRecord,
 }
 
 /// Why a view could not be encoded (the driver turns it into a counted skip).
@@ -72,10 +73,21 @@ pub fn relative_source(path: &Path, root: &Path) -> String {
         .join("/")
 }
 
-/// The view schema, built once (every record of every store uses it).
-fn cached_view_schema() -> &'static geloc_shard::Schema {
-    static SCHEMA: std::sync::OnceLock<geloc_shard::Schema> = std::sync::OnceLock::new();
-    SCHEMA.get_or_init(view_schema)
+/// The shard limits of every view store (those [`ViewStoreWriter::create`] opens its set
+/// with); records are encoded against them.
+fn store_limits() -> Limits {
+    SetOptions::default().limits
+}
+
+/// The encoder of view records, built once (every record of every store uses it).
+fn cached_view_encoder() -> Result<&'static RecordEncoder, EncodeError> {
+    static ENCODER: std::sync::OnceLock<Result<RecordEncoder, String>> = std::sync::OnceLock::new();
+    ENCODER
+        .get_or_init(|| {
+            RecordEncoder::new(&view_schema(), store_limits()).map_err(|e| e.to_string())
+        })
+        .as_ref()
+        .map_err(|e| enc_err("record", format!("view schema: {e}")))
 }
 
 /// The little-endian bytes of a depth map (the `depth` field's raw payload, as
@@ -172,7 +184,8 @@ pub fn encode_view(
         return Err(enc_err("invalid_pose", "non-finite world_from_cam".into()));
     }
     let pre = serde_json::json!({ "rgb": rgb_op, "params": params }).to_string();
-    let schema = cached_view_schema();
+    let encoder = cached_view_encoder()?;
+    let schema = encoder.schema();
     let built = (|| {
         let mut b = RecordBuilder::new(schema, key.clone());
         b.utf8("dataset", view.dataset)?
@@ -192,7 +205,8 @@ pub fn encode_view(
             .utf8("preprocessing", &pre)?;
         b.build()
     })();
-    let record = built.map_err(|e| enc_err("record", e.to_string()))?;
+    let record =
+        built.and_then(|r| encoder.encode(r)).map_err(|e| enc_err("record", e.to_string()))?;
     Ok(EncodedView {
         dataset: view.dataset.to_owned(),
         scene: view.scene.clone(),
@@ -257,6 +271,7 @@ impl ViewStoreWriter {
             prefix: SHARD_PREFIX.to_owned(),
             target_shard_bytes: opts.target_shard_bytes,
             fsync,
+            limits: store_limits(),
             ..SetOptions::default()
         };
         let set = ShardSetWriter::create(&dir, &schema, set_opts)?;
@@ -314,12 +329,12 @@ impl ViewStoreWriter {
     /// Append a view; scenes must come in increasing order and frames increasing within
     /// a scene (byte order).
     pub fn push(&mut self, v: &EncodedView) -> Result<(), StoreError> {
-        if v.record.key != view_key(&v.dataset, &v.scene, &v.frame_id) {
+        if v.record.key() != view_key(&v.dataset, &v.scene, &v.frame_id) {
             let detail = "key does not match its scene and frame id".into();
-            return Err(StoreError::Order { key: v.record.key.clone(), detail });
+            return Err(StoreError::Order { key: v.record.key().to_owned(), detail });
         }
-        self.note(&v.scene, &v.frame_id, &v.record.key)?;
-        self.set.push(&v.record)?;
+        self.note(&v.scene, &v.frame_id, v.record.key())?;
+        self.set.push_encoded(&v.record)?;
         Ok(())
     }
 
