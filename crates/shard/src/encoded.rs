@@ -61,7 +61,12 @@ impl RecordEncoder {
             let compressed: Vec<Option<Vec<u8>>> = payloads
                 .into_iter()
                 .map(|p| match p {
-                    Cow::Owned(v) => Some(v),
+                    Cow::Owned(mut v) => {
+                        // zstd's output buffer has the compress bound's capacity; an
+                        // encoded record may wait in a queue, so keep only its bytes.
+                        v.shrink_to_fit();
+                        Some(v)
+                    }
                     Cow::Borrowed(_) => None,
                 })
                 .collect();
