@@ -77,11 +77,22 @@ impl DepthMap {
                 "CO3D depth scale_adjustment must be positive and finite, got {scale_adjustment}"
             )));
         }
-        let data = bits
-            .iter()
-            .map(|&b| (f64::from(half::f16::from_bits(b).to_f32()) * scale_adjustment) as f32)
-            .collect();
-        Self::from_f32(width, height, data)
+        use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
+        // Bulk f16 -> f32 (exact, vectorised where the CPU has it), then scale and clean up
+        // without branches (the same values and counts as the scalar path through
+        // `from_f32`; tested for all 65,536 bit patterns).
+        let mut data = vec![0.0f32; bits.len()];
+        bits.reinterpret_cast::<half::f16>().convert_to_f32_slice(&mut data);
+        let (mut non_finite, mut negative) = (0usize, 0usize);
+        for v in &mut data {
+            let x = (f64::from(*v) * scale_adjustment) as f32;
+            let finite = x.is_finite();
+            let neg = x < 0.0; // false for NaN and -0
+            non_finite += usize::from(!finite);
+            negative += usize::from(finite & neg);
+            *v = if finite & !neg { x } else { 0.0 };
+        }
+        Ok((Self { width, height, data }, Sanitized { non_finite, negative }))
     }
 
     /// Built from values the caller has already sanitised (finite, >= 0); crate-internal.
@@ -163,6 +174,25 @@ fn check_len(width: usize, height: usize, got: usize) -> Result<(), CoreError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f16_bulk_conversion_matches_the_scalar_path_for_every_bit_pattern() {
+        let bits: Vec<u16> = (0..=u16::MAX).collect();
+        // 1e35 overflows f32 for large finite f16 values (counted as non-finite).
+        for scale in [1.0, 0.37, 1e-3, 2.5, 1e35] {
+            let scalar: Vec<f32> = bits
+                .iter()
+                .map(|&b| (f64::from(half::f16::from_bits(b).to_f32()) * scale) as f32)
+                .collect();
+            let (want, want_s) = DepthMap::from_f32(256, 256, scalar).unwrap();
+            let (got, got_s) = DepthMap::from_f16_bits(256, 256, &bits, scale).unwrap();
+            assert_eq!(got_s, want_s, "scale {scale}");
+            let differ =
+                got.data().iter().zip(want.data()).position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(differ, None, "scale {scale}: first differing bit pattern");
+            assert!(want_s.non_finite >= 2046 && want_s.negative >= 27000, "{want_s:?}");
+        }
+    }
 
     #[test]
     fn sanitizes_and_counts() {
