@@ -8,7 +8,7 @@ use clap::{Args, ValueEnum};
 use geloc_core::Partition;
 use geloc_train::pair_table::TablePairs;
 use geloc_train::store_source::StoreViews;
-use geloc_train::{build, BuildOptions, CoverPolicy, PointsDType};
+use geloc_train::{build, BuildOptions, CoverPolicy, PointsDType, Subsampling};
 
 const AFTER_HELP: &str = "\
 Example:
@@ -65,12 +65,21 @@ pub struct BuildArgs {
     /// Points precision.
     #[arg(long, value_enum, default_value_t = PointsArg::F32)]
     points: PointsArg,
-    /// JPEG quality of the canonical images (1..=100).
-    #[arg(long, default_value_t = 95)]
+    /// JPEG quality of the canonical images (1..=100; default 90 as DUSt3R's preprocessing
+    /// writes; docs/TRAINING_SHARDS.md has the measured PSNR and decode time per setting).
+    #[arg(long, default_value_t = 90)]
     jpeg_quality: u8,
+    /// JPEG chroma subsampling of the canonical images: `4:2:0` (default, half the
+    /// coefficients to decode) or `4:4:4` (full-resolution chroma).
+    #[arg(long, default_value = "4:2:0", value_parser = parse_subsampling)]
+    jpeg_subsampling: Subsampling,
     /// Target shard size in bytes.
     #[arg(long, default_value_t = 256 << 20)]
     shard_bytes: u64,
+}
+
+fn parse_subsampling(s: &str) -> anyhow::Result<Subsampling> {
+    s.parse::<Subsampling>().map_err(|e| anyhow::anyhow!("--jpeg-subsampling {s:?}: {e}"))
 }
 
 fn parse_policy(s: &str) -> anyhow::Result<CoverPolicy> {
@@ -96,6 +105,7 @@ pub fn run(args: BuildArgs) -> anyhow::Result<ExitCode> {
             PointsArg::F16 => PointsDType::F16,
         },
         jpeg_quality: args.jpeg_quality,
+        jpeg_subsampling: args.jpeg_subsampling,
         partition: (args.partition.index(), args.partition.count()),
         ..BuildOptions::default()
     };
