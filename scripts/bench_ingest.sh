@@ -7,7 +7,8 @@
 # runs.
 #
 # "1 core" runs are pinned to CPU 0 (`taskset -c 0`, `--threads 1`) and measured in process
-# CPU time (user + sys: ingest by /usr/bin/time over the whole process, the bound by its own
+# CPU time (user + sys: ingest by `perf stat -e task-clock` over the whole process, or
+# /usr/bin/time where perf cannot count, the bound by its own
 # per-thread counters over its timed part), which other load on the machine barely changes;
 # ingest/bound there is the CPU-time ratio (target <= 1.3x). "N cores" runs use every core
 # (`--threads 0` / `--threads N`) and are wall time, as is the scaling (wall 1 core / wall N
@@ -15,7 +16,7 @@
 #
 # Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--size SIZE]
 #                                    [--driver bin|example] [DATASET ...]
-#        (defaults: 4 scenes x 8 frames, 3 runs, all datasets; SIZE = `default` (each layout
+#        (defaults: 8 scenes x 16 frames, 3 runs, all datasets; SIZE = `default` (each layout
 #        writer's small default), `real` (each dataset's typical release size, see REAL_SIZE
 #        below) or WxH for every dataset; --driver example runs the same library calls
 #        through crates/ingest/examples/ingest_run.rs instead of the `geloc` binary, which
@@ -28,7 +29,7 @@ set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 PROFILE="${GELOC_BENCH_PROFILE:-release}"
-SCENES=4 FRAMES=8 RUNS=3 DRIVER=bin SIZE=default
+SCENES=8 FRAMES=16 RUNS=3 DRIVER=bin SIZE=default
 DATASETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -98,9 +99,25 @@ ingest_once() { # dataset root threads pinned(0/1)
   [ "$4" = 1 ] && pin=("${PIN[@]}")
   rm -rf "$WORK/store"
   ingest_argv "$1" "$2" "$WORK/store" "$3"
-  "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
-  awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
+  if [ "$PERF" = 1 ]; then
+    # perf's task-clock: the CPU time of every thread of the process, to the microsecond
+    # (GNU time's %U/%S print 10 ms steps, too coarse for sub-second runs).
+    local t0 t1
+    t0=$(date +%s.%N)
+    "${pin[@]}" perf stat -x, -e task-clock -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
+    t1=$(date +%s.%N)
+    awk -F, -v w="$(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }')" \
+      '$3 == "task-clock" { printf "%.4f %.4f\n", w, $1 / 1000 }' "$WORK/time"
+  else
+    "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
+    awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
+  fi
 }
+# CPU time source for ingest runs: perf stat when it can count task-clock here.
+PERF=0
+if command -v perf > /dev/null && perf stat -x, -e task-clock -o /dev/null true > /dev/null 2>&1; then
+  PERF=1
+fi
 # The files one (untimed) ingest run opens, for the bound's --inputs (strace; without it the
 # bound decodes every depth-like file of the layout, also those ingest never reads).
 INPUTS=()
