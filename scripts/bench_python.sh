@@ -3,7 +3,8 @@
 #   1. pairs per second per process delivered to Python (two images, both point grids, poses,
 #      correspondences), one rayon thread: Reader.read_pairs, Reader.read_view_batch, and
 #      PairDataset.__getitems__ + collate (DUSt3R view dicts, float32 images: what a torch
-#      DataLoader with a batch sampler runs) and per-item PairDataset[i] + collate, vs the
+#      DataLoader with a batch sampler runs; and with img="uint8": the decoded bytes) and
+#      per-item PairDataset[i] + collate, vs the
 #      Rust batch reader run in the same process by the same build into one reused buffer
 #      (target >= 0.9x; rounds interleaved, medians, per CPU second and per wall second) and
 #      vs the DUSt3R-style per-pair Python loader (target >= 10x, per CPU second); the
@@ -99,6 +100,10 @@ class Pairs:
 
 pair_index = {p: i for i, p in enumerate(ids)}
 ds = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys))
+try:
+    ds_u8 = geloc.PairDataset(geloc.Shards(manifest), Pairs(keys), img="uint8")
+except TypeError:  # an older geloc without the uint8 image option
+    ds_u8 = None
 npairs = sum(len(b) for b in batches)
 
 # The paths, each one epoch over `batches`. `rust_in_process` is the Rust batch reader into
@@ -121,6 +126,11 @@ if hasattr(ds, "__getitems__"):
         for b in batches:
             geloc.collate(ds.__getitems__([(pair_index[p], 384) for p in b]))
     paths["py_dataset_getitems_collate"] = getitems_collate
+if ds_u8 is not None:
+    def getitems_collate_u8():  # the same with uint8 (H, W, 3) images
+        for b in batches:
+            geloc.collate(ds_u8.__getitems__([(pair_index[p], 384) for p in b]))
+    paths["py_dataset_getitems_collate_uint8"] = getitems_collate_u8
 def items_collate():  # per-item __getitem__ + collate (DataLoader without __getitems__)
     for b in batches:
         geloc.collate([ds[(pair_index[p], 384)] for p in b])
@@ -282,6 +292,7 @@ names = {
     "py_read_pairs": "geloc.Reader.read_pairs",
     "py_read_view_batch": "geloc.Reader.read_view_batch (DUSt3R dtypes)",
     "py_dataset_getitems_collate": "PairDataset.__getitems__ + collate (DataLoader path)",
+    "py_dataset_getitems_collate_uint8": "the same, `img=\"uint8\"` (H, W, 3) images",
     "py_dataset_items_collate": "PairDataset[i] per item + collate",
 }
 print(f"\n{g['py_rounds']} interleaved rounds of {g['py_pairs_per_epoch']} pairs, medians; "

@@ -388,3 +388,37 @@ def test_parallel_reads_work_in_forked_children_after_the_parent_used_them():
     with mp.get_context("fork").Pool(2) as pool:
         res = pool.map_async(_parallel_calls_in_child, [(manifest, pairs)] * 4)
         assert res.get(timeout=120) == [want] * 4
+
+
+def test_uint8_images_are_the_decoded_bytes_and_normalise_to_the_float_images():
+    """`PairDataset(img="uint8")`: (H, W, 3) uint8 images, the batch path equal to the
+    per-item path, every other field equal to the float32 dataset's; DUSt3R's ImgNorm of
+    the bytes (float32 x * (1/127.5) - 1, CHW) equals the float32 images bit for bit,
+    including views repeated inside one batch (decoded once, copied)."""
+    manifest, _, _ = synthetic_set()
+    shards = geloc.Shards(manifest)
+    f32 = geloc.PairDataset(shards, plan())
+    u8 = geloc.PairDataset(shards, plan(), img="uint8")
+    with pytest.raises(ValueError, match="img="):
+        geloc.PairDataset(shards, plan(), img="float16")
+    for batch in list(geloc.BatchSampler(f32.plan))[:3]:
+        repeated = batch + batch[:2]  # the same pairs again: every view of them twice
+        fast, slow = u8.__getitems__(repeated), [u8[i] for i in repeated]
+        ref = f32.__getitems__(repeated)
+        for (a1, a2), (b1, b2), (r1, r2) in zip(fast, slow, ref):
+            for a, b, r in ((a1, b1, r1), (a2, b2, r2)):
+                h, w = a["true_shape"].tolist()
+                assert a["img"].dtype == np.uint8 and a["img"].shape == (h, w, 3)
+                _same(a, b, "uint8 item")
+                norm = a["img"].astype(np.float32) * np.float32(1.0 / 127.5) - np.float32(1)
+                np.testing.assert_array_equal(norm.transpose(2, 0, 1), r["img"])
+                assert sorted(a) == sorted(r)
+                for k in a:
+                    if k != "img":
+                        np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(r[k]), err_msg=k)
+        c1, _ = geloc.collate(fast)
+        short = batch[0][1]
+        assert c1["img"].shape == (len(repeated), short, 512, 3) and c1["img"].dtype == np.uint8
+        assert np.shares_memory(c1["img"], fast[0][0]["img"])
+    # Pickles with its image format (DataLoader spawn workers).
+    assert pickle.loads(pickle.dumps(u8)).img == "uint8"

@@ -174,16 +174,20 @@ impl Reader {
     /// DUSt3R view dicts, batch axis first (keys in the `.pyi` stub): what
     /// `PairDataset.__getitems__` slices its items from. The GIL is released while reading;
     /// every returned array is fresh (large ones in recycled memory, see
-    /// `buffer_pool_stats`) and never written again by geloc.
-    #[pyo3(signature = (pairs, short, rel_tol=0.05))]
+    /// `buffer_pool_stats`) and never written again by geloc. `img="float32"`: `img1` /
+    /// `img2` are DUSt3R's normalised `(3, H, W)` float32 images, flattened per item;
+    /// `img="uint8"`: the decoded `(H, W, 3)` bytes, flattened per item, unconverted.
+    #[pyo3(signature = (pairs, short, rel_tol=0.05, img="float32"))]
     fn read_view_batch<'py>(
         &self,
         py: Python<'py>,
         pairs: Vec<(u64, u64)>,
         short: usize,
         rel_tol: f64,
+        img: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
-        crate::views::read_view_batch(self, py, pairs, short, rel_tol)
+        let img = crate::views::ImgFormat::parse(img)?;
+        crate::views::read_view_batch(self, py, pairs, short, rel_tol, img)
     }
 }
 

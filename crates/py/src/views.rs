@@ -1,39 +1,45 @@
 //! `Reader.read_view_batch`: a batch of pairs in the dtypes of the DUSt3R / ReLoc3R view
 //! dicts, filled by the Rust batch reader with the GIL released. The float32 normalised
-//! images `(3, H, W)`, float32 K / poses and bool masks are produced in Rust (images by a
-//! lookup table equal to DUSt3R's `ImgNorm`, `x / 127.5 - 1` in float32), so Python only
-//! slices views out of the batch arrays (`geloc.PairDataset.__getitems__`).
+//! images `(3, H, W)` (converted by the batch reader right after each decode, with a lookup
+//! table equal to DUSt3R's `ImgNorm`, `x / 127.5 - 1` in float32: `geloc_train::batch::
+//! to_chw`), float32 K / poses and bool masks are produced in Rust, so Python only slices
+//! views out of the batch arrays (`geloc.PairDataset.__getitems__`). With
+//! [`ImgFormat::Uint8`] the decoded `(H, W, 3)` bytes are returned instead, unconverted (for
+//! trainers that normalise on the GPU: a quarter of the bytes and no conversion pass).
 //!
-//! Buffers: the byte images the batch reader decodes into are internal (taken from and
-//! returned to the buffer pool, [`crate::pool`]); every returned array is fresh, large ones
-//! pooled: geloc never writes an array again once it has been returned.
+//! Buffers: with float images the byte images the batch reader decodes into are internal
+//! (taken from and returned to the buffer pool, [`crate::pool`]); every returned array is
+//! fresh, large ones pooled: geloc never writes an array again once it has been returned.
 
 use geloc_corr3d2d::DepthTestConfig;
 use geloc_train::{PairBatch, TrainError};
 use numpy::{IntoPyArray, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rayon::prelude::*;
 
 use crate::data::{train_err, Reader};
 use crate::pool;
 
-/// DUSt3R's `ImgNorm` of every byte value: `float32(v) * float32(1 / 127.5) - 1` with the
-/// same float32 roundings as numpy's `x.astype(float32) * float32(1/127.5) - float32(1)`.
-fn norm_lut() -> [f32; 256] {
-    let s = (1.0f64 / 127.5) as f32;
-    std::array::from_fn(|v| (v as f32) * s - 1.0)
+/// The image dtype of `read_view_batch` (`img="float32"` or `img="uint8"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImgFormat {
+    /// DUSt3R's normalised `(3, H, W)` float32.
+    Float32,
+    /// The decoded `(H, W, 3)` bytes.
+    Uint8,
 }
 
-/// RGB `[H, W, 3]` bytes into normalised float32 planes `[3, H, W]`.
-fn to_chw(rgb: &[u8], out: &mut [f32], lut: &[f32; 256]) {
-    let hw = rgb.len() / 3;
-    let (r, gb) = out.split_at_mut(hw);
-    let (g, b) = gb.split_at_mut(hw);
-    for (((p, r), g), b) in rgb.chunks_exact(3).zip(r).zip(g).zip(b) {
-        *r = lut[usize::from(p[0])];
-        *g = lut[usize::from(p[1])];
-        *b = lut[usize::from(p[2])];
+impl ImgFormat {
+    /// Parse the Python argument.
+    pub fn parse(s: &str) -> PyResult<Self> {
+        match s {
+            "float32" => Ok(Self::Float32),
+            "uint8" => Ok(Self::Uint8),
+            _ => Err(PyValueError::new_err(format!(
+                "img={s:?}: expected \"float32\" (normalised (3, H, W)) or \"uint8\" ((H, W, 3))"
+            ))),
+        }
     }
 }
 
@@ -47,7 +53,6 @@ struct Meta {
 /// Everything computed with the GIL released.
 struct Filled {
     b: PairBatch,
-    img: [Vec<f32>; 2],
     meta: Vec<[Meta; 2]>,
 }
 
@@ -69,18 +74,9 @@ fn fill(
     pairs: &[(u64, u64)],
     cfg: &DepthTestConfig,
     mut b: PairBatch,
-    mut img: [Vec<f32>; 2],
 ) -> Result<Filled, TrainError> {
     let set = reader.set();
     set.read_pairs(pairs, cfg, &mut b)?;
-    let px3 = 3 * 512 * b.short;
-    let lut = norm_lut();
-    for (out, rgb) in img.iter_mut().zip([&b.rgb1, &b.rgb2]) {
-        out.par_chunks_mut(px3)
-            .zip(rgb.par_chunks(px3))
-            .take(pairs.len())
-            .for_each(|(o, r)| to_chw(r, o, &lut));
-    }
     let meta = pairs
         .iter()
         .map(|&(a, c)| -> Result<[Meta; 2], TrainError> {
@@ -91,7 +87,7 @@ fn fill(
             Ok([m(a)?, m(c)?])
         })
         .collect::<Result<_, _>>()?;
-    Ok(Filled { b, img, meta })
+    Ok(Filled { b, meta })
 }
 
 /// `Reader.read_view_batch` (the method in `data.rs` forwards here).
@@ -101,6 +97,7 @@ pub fn read_view_batch<'py>(
     pairs: Vec<(u64, u64)>,
     short: usize,
     rel_tol: f64,
+    img: ImgFormat,
 ) -> PyResult<Bound<'py, PyDict>> {
     {
         let cfg = DepthTestConfig { rel_tol };
@@ -112,12 +109,29 @@ pub fn read_view_batch<'py>(
         b.points1 = pool::take(py, n * g * 3);
         b.points2 = pool::take(py, n * g * 3);
         b.corr_pixels = pool::take(py, n * g * 2);
-        let img = [pool::take(py, n * px * 3), pool::take(py, n * px * 3)];
+        if img == ImgFormat::Float32 {
+            b.img1 = pool::take(py, n * px * 3);
+            b.img2 = pool::take(py, n * px * 3);
+            b.normalise = true;
+        }
         let threads = crate::threads::pool(py)?;
         let filled = py
-            .allow_threads(|| threads.install(|| fill(reader, &pairs, &cfg, b, img)))
+            .allow_threads(|| threads.install(|| fill(reader, &pairs, &cfg, b)))
             .map_err(|e| train_err(py, e))?;
-        let Filled { b, img: [img1, img2], meta } = filled;
+        let Filled { mut b, meta } = filled;
+        let (rgb1, rgb2) = (std::mem::take(&mut b.rgb1), std::mem::take(&mut b.rgb2));
+        let imgs: [pool::Buf; 2] = match img {
+            ImgFormat::Float32 => {
+                pool::give(py, pool::Buf::U8(rgb1));
+                pool::give(py, pool::Buf::U8(rgb2));
+                [
+                    pool::Buf::F32(std::mem::take(&mut b.img1)),
+                    pool::Buf::F32(std::mem::take(&mut b.img2)),
+                ]
+            }
+            ImgFormat::Uint8 => [pool::Buf::U8(rgb1), pool::Buf::U8(rgb2)],
+        };
+        let [img1, img2] = imgs;
         let d = PyDict::new(py);
         let small = |v: Vec<f32>, shape: &[usize]| -> PyResult<Bound<'py, PyAny>> {
             Ok(v.into_pyarray(py).reshape(shape.to_vec())?.into_any())
@@ -128,7 +142,11 @@ pub fn read_view_batch<'py>(
         ];
         for (j, img, size, points, valid, k, pose) in sides {
             let j0 = j - 1;
-            d.set_item(format!("img{j}"), pool::array(py, img, &[n, 3 * px])?)?;
+            let arr = match img {
+                pool::Buf::U8(v) => pool::array(py, v, &[n, 3 * px])?,
+                pool::Buf::F32(v) => pool::array(py, v, &[n, 3 * px])?,
+            };
+            d.set_item(format!("img{j}"), arr)?;
             let shape: Vec<i32> =
                 size.chunks_exact(2).flat_map(|s| [s[1] as i32, s[0] as i32]).collect();
             d.set_item(format!("true_shape{j}"), shape.into_pyarray(py).reshape(vec![n, 2])?)?;
@@ -168,8 +186,6 @@ pub fn read_view_batch<'py>(
         d.set_item("overlap", overlap.into_pyarray(py))?;
         d.set_item("has_corr", bools(&b.has_points).into_pyarray(py))?;
         d.set_item("ids", b.ids.into_pyarray(py).reshape(vec![n, 2])?)?;
-        pool::give(py, pool::Buf::U8(b.rgb1));
-        pool::give(py, pool::Buf::U8(b.rgb2));
         Ok(d)
     }
 }

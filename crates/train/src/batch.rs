@@ -7,6 +7,11 @@
 //! and every grid `64 * s / 8` points; each view keeps its own orientation (`size1` / `size2`
 //! give width, height per item). Views without depth get zero points and `valid = 0`, and
 //! `has_points[i] = 0`; their correspondences are all invalid.
+//!
+//! Optionally ([`PairBatch::with_normalised_images`]) each decoded image is also converted,
+//! right after its decode while its bytes are still in cache, into DUSt3R's normalised
+//! float32 planes `(3, H, W)` (`ImgNorm`: `x / 127.5 - 1`, see [`norm_lut`]), so a trainer
+//! that wants float images does not pay a second pass over the batch.
 
 use geloc_corr3d2d::DepthTestConfig;
 use geloc_shard::Record;
@@ -65,6 +70,13 @@ pub struct PairBatch {
     pub has_points: Vec<u8>,
     /// Global ids (view 1, view 2).
     pub ids: Vec<u64>,
+    /// View-1 normalised float32 images `[B, 3, H, W]`, filled only when
+    /// [`PairBatch::normalise`] is set (empty otherwise).
+    pub img1: Vec<f32>,
+    /// View-2 normalised float32 images, as `img1`.
+    pub img2: Vec<f32>,
+    /// Also write `img1` / `img2` (set by [`PairBatch::with_normalised_images`]).
+    pub normalise: bool,
 }
 
 impl PairBatch {
@@ -97,7 +109,21 @@ impl PairBatch {
             corr_depth_ok: z8(g),
             has_points: z8(1),
             ids: vec![0; capacity * 2],
+            img1: Vec::new(),
+            img2: Vec::new(),
+            normalise: false,
         })
+    }
+
+    /// Also deliver DUSt3R-normalised float32 `(3, H, W)` images in `img1` / `img2`
+    /// (allocated here for the whole capacity; a caller may swap in its own buffers of the
+    /// same length).
+    pub fn with_normalised_images(mut self) -> Self {
+        let n = self.rgb1.len();
+        self.img1 = vec![0f32; n];
+        self.img2 = vec![0f32; n];
+        self.normalise = true;
+        self
     }
 
     /// How many pairs the buffers hold.
@@ -106,9 +132,46 @@ impl PairBatch {
     }
 }
 
+/// DUSt3R's `ImgNorm` of every byte value: `float32(v) * float32(1 / 127.5) - 1`, with the
+/// same float32 roundings as numpy's `x.astype(float32) * float32(1/127.5) - float32(1)`.
+pub fn norm_lut() -> [f32; 256] {
+    let s = (1.0f64 / 127.5) as f32;
+    std::array::from_fn(|v| (v as f32) * s - 1.0)
+}
+
+/// RGB `[H, W, 3]` bytes into normalised float32 planes `[3, H, W]` (`out.len() ==
+/// rgb.len()`).
+pub fn to_chw(rgb: &[u8], out: &mut [f32], lut: &[f32; 256]) {
+    let hw = rgb.len() / 3;
+    let (r, gb) = out.split_at_mut(hw);
+    let (g, b) = gb.split_at_mut(hw);
+    for (((p, r), g), b) in rgb.chunks_exact(3).zip(r).zip(g).zip(b) {
+        *r = lut[usize::from(p[0])];
+        *g = lut[usize::from(p[1])];
+        *b = lut[usize::from(p[2])];
+    }
+}
+
+/// Consecutive `px`-element slots of a float buffer; empty slots when `px == 0`.
+struct FloatSlots<'a> {
+    chunks: Option<std::slice::ChunksMut<'a, f32>>,
+}
+
+impl<'a> FloatSlots<'a> {
+    fn new(v: &'a mut [f32], px: usize) -> Self {
+        Self { chunks: (px > 0).then(|| v.chunks_mut(px)) }
+    }
+
+    fn next(&mut self) -> &'a mut [f32] {
+        self.chunks.as_mut().and_then(Iterator::next).unwrap_or_default()
+    }
+}
+
 /// One item's mutable slices.
 struct Item<'a> {
     rgb: [&'a mut [u8]; 2],
+    /// Normalised float slots (empty slices when the batch does not normalise).
+    img: [&'a mut [f32]; 2],
     size: [&'a mut [u32]; 2],
     points: [&'a mut [f32]; 2],
     valid: [&'a mut [u8]; 2],
@@ -161,8 +224,16 @@ impl TrainSet {
         let (px, g) = (512 * short * 3, 64 * (short / 8));
         let mut items: Vec<Item<'_>> = Vec::with_capacity(pairs.len());
         {
+            if out.normalise && (out.img1.len() < out.rgb1.len() || out.img2.len() < out.rgb2.len())
+            {
+                return Err(TrainError::Batch("normalised image buffers shorter than rgb".into()));
+            }
             let mut rgb1 = out.rgb1.chunks_mut(px);
             let mut rgb2 = out.rgb2.chunks_mut(px);
+            // Without normalisation the float buffers yield empty slots.
+            let fpx = if out.normalise { px } else { 0 };
+            let mut img1 = FloatSlots::new(&mut out.img1, fpx);
+            let mut img2 = FloatSlots::new(&mut out.img2, fpx);
             let mut s1 = out.size1.chunks_mut(2);
             let mut s2 = out.size2.chunks_mut(2);
             let mut p1 = out.points1.chunks_mut(3 * g);
@@ -183,6 +254,7 @@ impl TrainSet {
             for _ in pairs {
                 items.push(Item {
                     rgb: [rgb1.next().ok_or_else(short_buf)?, rgb2.next().ok_or_else(short_buf)?],
+                    img: [img1.next(), img2.next()],
                     size: [s1.next().ok_or_else(short_buf)?, s2.next().ok_or_else(short_buf)?],
                     points: [p1.next().ok_or_else(short_buf)?, p2.next().ok_or_else(short_buf)?],
                     valid: [v1.next().ok_or_else(short_buf)?, v2.next().ok_or_else(short_buf)?],
@@ -217,10 +289,11 @@ impl TrainSet {
                 }
             }
         }
+        let lut = norm_lut();
         items.into_par_iter().zip(idx.par_iter().zip(decode.par_iter())).try_for_each_init(
             Vec::new,
             |scratch, (it, (&(a, b), dec))| {
-                fill_item(self, it, [&recs[a], &recs[b]], *dec, short, cfg, scratch)
+                fill_item(self, it, [&recs[a], &recs[b]], *dec, short, cfg, scratch, &lut)
             },
         )?;
         for (src, dst) in copies {
@@ -235,14 +308,28 @@ impl TrainSet {
     }
 }
 
-/// Copy the RGB slot `src` (item, side 0 = view 1 / 1 = view 2) to slot `dst`.
+/// Copy the RGB slot `src` (item, side 0 = view 1 / 1 = view 2) to slot `dst` (and its
+/// normalised float slot when the batch normalises).
 fn copy_rgb(out: &mut PairBatch, px: usize, src: (usize, usize), dst: (usize, usize)) {
+    copy_slot(&mut out.rgb1, &mut out.rgb2, px, src, dst);
+    if out.normalise {
+        copy_slot(&mut out.img1, &mut out.img2, px, src, dst);
+    }
+}
+
+fn copy_slot<T: Copy>(
+    v1: &mut [T],
+    v2: &mut [T],
+    px: usize,
+    src: (usize, usize),
+    dst: (usize, usize),
+) {
     let (s, d) = (src.0 * px..(src.0 + 1) * px, dst.0 * px);
     match (src.1, dst.1) {
-        (0, 0) => out.rgb1.copy_within(s, d),
-        (1, 1) => out.rgb2.copy_within(s, d),
-        (0, _) => out.rgb2[d..d + px].copy_from_slice(&out.rgb1[s]),
-        _ => out.rgb1[d..d + px].copy_from_slice(&out.rgb2[s]),
+        (0, 0) => v1.copy_within(s, d),
+        (1, 1) => v2.copy_within(s, d),
+        (0, _) => v2[d..d + px].copy_from_slice(&v1[s]),
+        _ => v1[d..d + px].copy_from_slice(&v2[s]),
     }
 }
 
@@ -256,9 +343,11 @@ fn fill_item(
     short: usize,
     cfg: &DepthTestConfig,
     scratch: &mut Vec<u8>,
+    lut: &[f32; 256],
 ) -> Result<(), TrainError> {
     let Item {
         rgb,
+        img,
         size,
         mut points,
         mut valid,
@@ -272,8 +361,9 @@ fn fill_item(
         has_points,
     } = it;
     let mut kk = [geloc_core::Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 }; 2];
-    for (j, ((((rgb, size), points), valid), (k, pose))) in rgb
+    for (j, (((((rgb, img), size), points), valid), (k, pose))) in rgb
         .into_iter()
+        .zip(img)
         .zip(size)
         .zip(points.iter_mut())
         .zip(valid.iter_mut())
@@ -284,6 +374,9 @@ fn fill_item(
         let crop = info.crop(short)?;
         if decode[j] {
             decode_crop(rec, shard, info, &crop, rgb, scratch)?;
+            if !img.is_empty() {
+                to_chw(rgb, img, lut);
+            }
         }
         size[0] = crop.width as u32;
         size[1] = crop.height as u32;

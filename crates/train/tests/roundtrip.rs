@@ -289,6 +289,56 @@ fn batch_reader_equals_single_pair_reads() {
     assert!(set.read_pairs(&pairs, &cfg, &mut small).is_err());
 }
 
+/// `with_normalised_images`: the fused float32 planes equal DUSt3R's `ImgNorm` of the same
+/// batch's bytes, computed here independently (`x as f32 * (1 / 127.5) as f32 - 1`, CHW), in
+/// every slot, also the copied slots of views repeated in the batch; the bytes and every
+/// other buffer equal a batch read without normalisation.
+#[test]
+fn normalised_images_equal_imgnorm_of_the_bytes() {
+    let f = fixture();
+    let set = set();
+    let cfg = DepthTestConfig::default();
+    let mut pairs: Vec<(u64, u64)> =
+        f.pairs.0.iter().map(|p| (set.id_of(&p.a).unwrap(), set.id_of(&p.b).unwrap())).collect();
+    let (a, b) = pairs[0];
+    pairs.extend([(b, a), (a, b)]);
+    let short = 288;
+    let mut plain = PairBatch::new(short, pairs.len()).unwrap();
+    set.read_pairs(&pairs, &cfg, &mut plain).unwrap();
+    let mut norm = PairBatch::new(short, pairs.len()).unwrap().with_normalised_images();
+    norm.img1.fill(f32::NAN);
+    norm.img2.fill(f32::NAN);
+    set.read_pairs(&pairs, &cfg, &mut norm).unwrap();
+    assert_eq!(norm.rgb1, plain.rgb1);
+    assert_eq!(norm.rgb2, plain.rgb2);
+    assert_eq!(norm.points1.len(), plain.points1.len());
+    assert!(norm.points1.iter().zip(&plain.points1).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert_eq!(norm.corr_depth_ok, plain.corr_depth_ok);
+    assert!(plain.img1.is_empty() && !plain.normalise);
+    let scale = (1.0f64 / 127.5) as f32;
+    let hw = 512 * short;
+    for (rgb, img) in [(&norm.rgb1, &norm.img1), (&norm.rgb2, &norm.img2)] {
+        for i in 0..pairs.len() {
+            let (bytes, planes) =
+                (&rgb[i * 3 * hw..(i + 1) * 3 * hw], &img[i * 3 * hw..(i + 1) * 3 * hw]);
+            for p in 0..hw {
+                for c in 0..3 {
+                    let want = f32::from(bytes[3 * p + c]) * scale - 1.0;
+                    assert_eq!(
+                        planes[c * hw + p].to_bits(),
+                        want.to_bits(),
+                        "pair {i} px {p} c {c}"
+                    );
+                }
+            }
+        }
+    }
+    // Buffers shorter than the byte images are an error, not a panic.
+    let mut bad = PairBatch::new(short, pairs.len()).unwrap().with_normalised_images();
+    bad.img2.truncate(3);
+    assert!(set.read_pairs(&pairs, &cfg, &mut bad).is_err());
+}
+
 #[test]
 fn views_without_depth_deliver_images_and_poses_only() {
     let set = set();

@@ -1,7 +1,7 @@
 """Type stubs of the native module geloc._geloc."""
 
 import os
-from typing import Any, overload
+from typing import Any, Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -78,10 +78,11 @@ class Reader:
         `corr_depth_ok` (B, G) uint8, `ids` (B, 2) uint64; G = 64 * short / 8. Fresh arrays
         (large ones in recycled memory, see `buffer_pool_stats`), never written again."""
         ...
-    def read_view_batch(self, pairs: list[tuple[int, int]], short: int, rel_tol: float = 0.05) -> dict[str, Any]:
+    def read_view_batch(self, pairs: list[tuple[int, int]], short: int, rel_tol: float = 0.05, img: Literal["float32", "uint8"] = "float32") -> dict[str, Any]:
         """A batch in the dtypes of the DUSt3R view dicts (what `PairDataset.__getitems__`
         slices), batch axis first, per view j in (1, 2): `img{j}` (B, 3*512*short) float32
-        in [-1, 1] (item i is `img{j}[i].reshape(3, H, W)`), `true_shape{j}` (B, 2) int32
+        in [-1, 1] (item i is `img{j}[i].reshape(3, H, W)`; with `img="uint8"` the decoded
+        bytes, item i `img{j}[i].reshape(H, W, 3)`), `true_shape{j}` (B, 2) int32
         [H, W], `camera_intrinsics{j}` (B, 3, 3) float32, `camera_pose{j}` (B, 4, 4)
         float32, `pts3d{j}` (B, G, 3) float32 (zeros without depth), `valid_mask{j}` (B, G)
         bool, `is_metric_scale{j}` / `has_depth{j}` (B,) bool, `instance{j}` list[str];

@@ -29,6 +29,7 @@ from . import _geloc
 from ._errors import KeyNotFoundError
 
 _VERIFY = ("record",)
+_IMG = ("float32", "uint8")
 
 
 class Shards:
@@ -105,7 +106,11 @@ class PairDataset:
     `ds[(index, short)]` (what `BatchSampler` yields) or `ds[index]` (at the plan's first
     bucket) returns `(view1, view2)`, two dicts in DUSt3R / ReLoc3R form:
 
-    * `img` (3, H, W) float32 in [-1, 1]; `true_shape` int32 [H, W];
+    * `img` (3, H, W) float32 in [-1, 1] (DUSt3R's `ImgNorm`), or with `img="uint8"` the
+      decoded (H, W, 3) uint8 image, unconverted: a quarter of the bytes and no conversion
+      pass, for trainers that normalise on the GPU
+      (`x.permute(0, 3, 1, 2).float().div_(127.5).sub_(1)` gives the float32 images
+      bit for bit); `true_shape` int32 [H, W];
     * `camera_intrinsics` (3, 3) float32 of the delivered image; `camera_pose` (4, 4)
       float32 camera-to-world;
     * `pts3d` (H/8, W/8, 3) float32 stride-8 points in the view's own camera frame (grid point
@@ -121,10 +126,15 @@ class PairDataset:
     returns the batch arrays without copying.
     """
 
-    def __init__(self, shards: Shards, plan: Any, rel_tol: float = 0.05) -> None:
+    def __init__(
+        self, shards: Shards, plan: Any, rel_tol: float = 0.05, img: str = "float32"
+    ) -> None:
+        if img not in _IMG:
+            raise ValueError(f"img={img!r}: expected one of {', '.join(map(repr, _IMG))}")
         self.shards = shards
         self.plan = plan
         self.rel_tol = float(rel_tol)
+        self.img = img
 
     def __len__(self) -> int:
         return len(self.plan)
@@ -151,7 +161,7 @@ class PairDataset:
             valid = p[f"valid{j}"].astype(bool)
             views.append(
                 {
-                    "img": _img(rgb),
+                    "img": _img(rgb) if self.img == "float32" else rgb,
                     "true_shape": np.array(rgb.shape[:2], dtype=np.int32),
                     "camera_intrinsics": _k33(p[f"k{j}"]),
                     "camera_pose": p[f"world_from_cam{j}"].astype(np.float32),
@@ -189,8 +199,10 @@ class PairDataset:
         if not rs or any(r[1] != rs[0][1] for r in rs):
             return [self[it] for it in items]
         short = rs[0][1]
-        b = self.shards.reader.read_view_batch([(r[4], r[5]) for r in rs], short, self.rel_tol)
-        return _batch_items(b, rs, short)
+        b = self.shards.reader.read_view_batch(
+            [(r[4], r[5]) for r in rs], short, self.rel_tol, self.img
+        )
+        return _batch_items(b, rs, short, self.img == "uint8")
 
 
 class _BatchItems(list):  # type: ignore[type-arg]
@@ -216,10 +228,11 @@ class _BatchItems(list):  # type: ignore[type-arg]
 
 
 def _batch_items(
-    b: dict[str, Any], rs: list[tuple[int, int, str, str, int, int]], short: int
+    b: dict[str, Any], rs: list[tuple[int, int, str, str, int, int]], short: int, hwc: bool
 ) -> _BatchItems:
     """Per-item view dicts (views of the batch arrays of `Reader.read_view_batch`) and, when
-    every item has the same keys and shapes, the collated batch."""
+    every item has the same keys and shapes, the collated batch. `hwc`: the images are
+    (H, W, 3) bytes rather than (3, H, W) floats."""
     n = len(rs)
     px = 512 * short
     idx = [r[0] for r in rs]
@@ -246,7 +259,7 @@ def _batch_items(
                 p3, vm = empty_pts, empty_valid
             views[j - 1].append(
                 {
-                    "img": img[i].reshape(3, h, w),
+                    "img": img[i].reshape((h, w, 3) if hwc else (3, h, w)),
                     "true_shape": ts[i],
                     "camera_intrinsics": k[i],
                     "camera_pose": pose[i],
@@ -281,7 +294,7 @@ def _batch_items(
         for j in (1, 2):
             h, w = shapes[j - 1][0]
             d: dict[str, Any] = {
-                "img": b[f"img{j}"].reshape(n, 3, h, w),
+                "img": b[f"img{j}"].reshape((n, h, w, 3) if hwc else (n, 3, h, w)),
                 "true_shape": b[f"true_shape{j}"],
                 "camera_intrinsics": b[f"camera_intrinsics{j}"],
                 "camera_pose": b[f"camera_pose{j}"],
