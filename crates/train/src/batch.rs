@@ -10,7 +10,7 @@
 //!
 //! Optionally ([`PairBatch::with_normalised_images`]) each decoded image is also converted,
 //! right after its decode while its bytes are still in cache, into DUSt3R's normalised
-//! float32 planes `(3, H, W)` (`ImgNorm`: `x / 127.5 - 1`, see [`norm_lut`]), so a trainer
+//! float32 planes `(3, H, W)` (`ImgNorm`: `x / 127.5 - 1`, [`crate::imgnorm`]), so a trainer
 //! that wants float images does not pay a second pass over the batch.
 
 use geloc_corr3d2d::DepthTestConfig;
@@ -129,26 +129,6 @@ impl PairBatch {
     /// How many pairs the buffers hold.
     pub fn capacity(&self) -> usize {
         self.has_points.len()
-    }
-}
-
-/// DUSt3R's `ImgNorm` of every byte value: `float32(v) * float32(1 / 127.5) - 1`, with the
-/// same float32 roundings as numpy's `x.astype(float32) * float32(1/127.5) - float32(1)`.
-pub fn norm_lut() -> [f32; 256] {
-    let s = (1.0f64 / 127.5) as f32;
-    std::array::from_fn(|v| (v as f32) * s - 1.0)
-}
-
-/// RGB `[H, W, 3]` bytes into normalised float32 planes `[3, H, W]` (`out.len() ==
-/// rgb.len()`).
-pub fn to_chw(rgb: &[u8], out: &mut [f32], lut: &[f32; 256]) {
-    let hw = rgb.len() / 3;
-    let (r, gb) = out.split_at_mut(hw);
-    let (g, b) = gb.split_at_mut(hw);
-    for (((p, r), g), b) in rgb.chunks_exact(3).zip(r).zip(g).zip(b) {
-        *r = lut[usize::from(p[0])];
-        *g = lut[usize::from(p[1])];
-        *b = lut[usize::from(p[2])];
     }
 }
 
@@ -289,11 +269,10 @@ impl TrainSet {
                 }
             }
         }
-        let lut = norm_lut();
         items.into_par_iter().zip(idx.par_iter().zip(decode.par_iter())).try_for_each_init(
             Vec::new,
             |scratch, (it, (&(a, b), dec))| {
-                fill_item(self, it, [&recs[a], &recs[b]], *dec, short, cfg, scratch, &lut)
+                fill_item(self, it, [&recs[a], &recs[b]], *dec, short, cfg, scratch)
             },
         )?;
         for (src, dst) in copies {
@@ -343,7 +322,6 @@ fn fill_item(
     short: usize,
     cfg: &DepthTestConfig,
     scratch: &mut Vec<u8>,
-    lut: &[f32; 256],
 ) -> Result<(), TrainError> {
     let Item {
         rgb,
@@ -375,7 +353,7 @@ fn fill_item(
         if decode[j] {
             decode_crop(rec, shard, info, &crop, rgb, scratch)?;
             if !img.is_empty() {
-                to_chw(rgb, img, lut);
+                crate::imgnorm::to_chw(rgb, img);
             }
         }
         size[0] = crop.width as u32;

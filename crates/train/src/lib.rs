@@ -23,6 +23,7 @@ pub mod batch;
 pub mod build;
 pub mod corr;
 pub mod error;
+pub mod imgnorm;
 pub mod jpeg;
 pub mod layout;
 pub mod merge;
