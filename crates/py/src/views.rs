@@ -1,8 +1,8 @@
 //! `Reader.read_view_batch`: a batch of pairs in the dtypes of the DUSt3R / ReLoc3R view
 //! dicts, filled by the Rust batch reader with the GIL released. The float32 normalised
-//! images `(3, H, W)` (converted by the batch reader right after each decode, with a lookup
-//! table equal to DUSt3R's `ImgNorm`, `x / 127.5 - 1` in float32: `geloc_train::imgnorm::
-//! to_chw`), float32 K / poses and bool masks are produced in Rust, so Python only slices
+//! images `(3, H, W)` (converted by the batch reader right after each decode, bit-identical
+//! to DUSt3R's `ImgNorm`, `x / 127.5 - 1` in float32: `geloc_train::imgnorm::to_chw`),
+//! float32 K / poses and bool masks are produced in Rust, so Python only slices
 //! views out of the batch arrays (`geloc.PairDataset.__getitems__`). With
 //! [`ImgFormat::Uint8`] the decoded `(H, W, 3)` bytes are returned instead, unconverted (for
 //! trainers that normalise on the GPU: a quarter of the bytes and no conversion pass).

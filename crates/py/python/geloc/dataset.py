@@ -108,9 +108,10 @@ class PairDataset:
 
     * `img` (3, H, W) float32 in [-1, 1] (DUSt3R's `ImgNorm`), or with `img="uint8"` the
       decoded (H, W, 3) uint8 image, unconverted: a quarter of the bytes and no conversion
-      pass, for trainers that normalise on the GPU
-      (`x.permute(0, 3, 1, 2).float().div_(127.5).sub_(1)` gives the float32 images
-      bit for bit); `true_shape` int32 [H, W];
+      pass, for trainers that normalise on the GPU: `x.permute(0, 3, 1, 2).float() *
+      (1 / 127.5) - 1` is the float32 arithmetic of `img="float32"` (whose values equal
+      numpy's `x.astype(np.float32) * np.float32(1 / 127.5) - np.float32(1)` bit for bit);
+      `true_shape` int32 [H, W];
     * `camera_intrinsics` (3, 3) float32 of the delivered image; `camera_pose` (4, 4)
       float32 camera-to-world;
     * `pts3d` (H/8, W/8, 3) float32 stride-8 points in the view's own camera frame (grid point
