@@ -9,6 +9,7 @@
 
 use std::path::Path;
 
+use super::pfm::{stream_samples, Samples};
 use crate::error::{ErrorKind, Format, FormatError, WithPath};
 use crate::limits::{read_file, Limits};
 
@@ -35,8 +36,9 @@ fn line<'a>(buf: &'a [u8], pos: &mut usize, what: &'static str) -> Result<&'a st
     Ok(s.trim_end_matches('\r'))
 }
 
-/// Parses `.float3` bytes.
-pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
+/// Parses the text header: the stored dimensions and where the data starts (the byte size
+/// is checked against the limits).
+fn parse_header(buf: &[u8], limits: &Limits) -> Result<(Vec<u64>, usize, usize), ErrorKind> {
     let mut pos = 0;
     let magic = line(buf, &mut pos, "float3 magic").map_err(|_| ErrorKind::BadMagic {
         expected: "float\\n",
@@ -64,6 +66,17 @@ pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
         );
     }
     let nbytes = limits.array_bytes(&stored, 4)? as usize;
+    Ok((stored, pos, nbytes))
+}
+
+/// Appends little-endian f32 samples to `out`.
+fn push_le(out: &mut Vec<f32>, raw: &[u8]) {
+    out.extend(raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+}
+
+/// Parses `.float3` bytes.
+pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
+    let (stored, pos, nbytes) = parse_header(buf, limits)?;
     let raw = buf.get(pos..pos + nbytes).ok_or(ErrorKind::Truncated {
         what: "float3 data",
         offset: pos as u64,
@@ -76,8 +89,8 @@ pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
             buf.len() - pos - nbytes
         )));
     }
-    let vals: Vec<f32> =
-        raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let mut vals = Vec::with_capacity(nbytes / 4);
+    push_le(&mut vals, raw);
     let rev: Vec<usize> = stored.iter().rev().map(|&d| d as usize).collect();
     match rev[..] {
         [c, h, w] => {
@@ -97,7 +110,22 @@ pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
 }
 
 /// Reads a `.float3` file.
+///
+/// 1D and 2D arrays (depth maps, poses, intrinsics) are decoded from the file in chunks
+/// straight into the output ([`stream_samples`]); 3D arrays and anything unusual (an error, a
+/// long header) read the whole file and go through [`parse_float3`], which gives the same
+/// result.
 pub fn read_float3(path: &Path, limits: &Limits) -> Result<Float3, FormatError> {
+    let header = |head: &[u8]| {
+        let (stored, start, len) = parse_header(head, limits).ok()?;
+        (stored.len() <= 2).then_some((stored, Samples { start, len, unit: 4 }))
+    };
+    let init = |stored: &Vec<u64>| Vec::with_capacity(stored.iter().product::<u64>() as usize);
+    let put = |out: &mut Vec<f32>, _: usize, raw: &[u8]| push_le(out, raw);
+    if let Some((stored, data)) = stream_samples(path, limits, header, init, put) {
+        let shape = stored.iter().rev().map(|&d| d as usize).collect();
+        return Ok(Float3 { shape, data });
+    }
     let buf = read_file(path, Format::Float3, limits)?;
     parse_float3(&buf, limits).with_path(path, Format::Float3)
 }
@@ -160,5 +188,27 @@ mod tests {
         ));
         assert!(matches!(parse_float3(b"float\n7\n", &l), Err(ErrorKind::Unsupported(_))));
         assert!(parse_float3(b"float\n2\n-3\n2\n", &l).is_err());
+    }
+
+    #[test]
+    fn streamed_file_reads_match_the_byte_parser() {
+        let dir = tempfile::tempdir().unwrap();
+        let l = Limits::default();
+        // A depth map of several chunks, a 4x4 pose (all in the first bytes), 1D, and 3D
+        // (whole-file path).
+        for dims in [vec![960, 54], vec![4, 4], vec![7], vec![5, 4, 3]] {
+            let n: usize = dims.iter().product();
+            let vals: Vec<f32> = (0..n).map(|i| (i as f32).cos() * 50.0).collect();
+            let b = file(&dims, &vals);
+            let p = dir.path().join("x.float3");
+            std::fs::write(&p, &b).unwrap();
+            assert_eq!(read_float3(&p, &l).unwrap(), parse_float3(&b, &l).unwrap());
+            for bad in [&b[..b.len() - 1], &[b.as_slice(), &[0u8]].concat()[..]] {
+                std::fs::write(&p, bad).unwrap();
+                let e = read_float3(&p, &l).unwrap_err();
+                let want = parse_float3(bad, &l).unwrap_err();
+                assert!(e.to_string().contains(&want.to_string()), "{e} / {want}");
+            }
+        }
     }
 }
