@@ -218,6 +218,15 @@ fn float3_matrix<const N: usize>(
     Ok(a.data.iter().map(|&v| f64::from(v)).collect())
 }
 
+/// Zeroes (marks invalid) the depths above `t`: DUSt3R's background mask.
+fn mask_background(depth: &mut [f32], t: f32) {
+    // A select and an unconditional store, which the compiler vectorises (a conditional store
+    // stays scalar); the same values as `if *v > t { *v = 0.0 }`.
+    for v in depth {
+        *v = if *v > t { 0.0 } else { *v };
+    }
+}
+
 impl StaticThings3D {
     fn read_processed(
         &self,
@@ -264,11 +273,7 @@ impl StaticThings3D {
             .map_err(|e| Fault::new(&depth_path, "bad_depth", e))?;
         let (mut depth, _) = depth_f32(&depth_path, (exr.width, exr.height), (w, h), exr.data)?;
         if let Some(t) = self.background_above {
-            for v in depth.data_mut() {
-                if *v > t {
-                    *v = 0.0;
-                }
-            }
+            mask_background(depth.data_mut(), t);
         }
         Ok(RawView {
             dataset: NAME,
@@ -333,11 +338,7 @@ impl StaticThings3D {
         };
         let (mut depth, _) = depth_f32(&depth_path, (dw, dh), (w, h), d.data)?;
         if let Some(t) = self.background_above {
-            for v in depth.data_mut() {
-                if *v > t {
-                    *v = 0.0;
-                }
-            }
+            mask_background(depth.data_mut(), t);
         }
         Ok(RawView {
             dataset: NAME,
