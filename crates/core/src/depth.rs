@@ -77,22 +77,21 @@ impl DepthMap {
                 "CO3D depth scale_adjustment must be positive and finite, got {scale_adjustment}"
             )));
         }
-        use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
-        // Bulk f16 -> f32 (exact, vectorised where the CPU has it), then scale and clean up
-        // without branches (the same values and counts as the scalar path through
-        // `from_f32`; tested for all 65,536 bit patterns).
-        let mut data = vec![0.0f32; bits.len()];
-        bits.reinterpret_cast::<half::f16>().convert_to_f32_slice(&mut data);
-        let (mut non_finite, mut negative) = (0usize, 0usize);
-        for v in &mut data {
-            let x = (f64::from(*v) * scale_adjustment) as f32;
-            let finite = x.is_finite();
-            let neg = x < 0.0; // false for NaN and -0
-            non_finite += usize::from(!finite);
-            negative += usize::from(finite & neg);
-            *v = if finite & !neg { x } else { 0.0 };
-        }
-        Ok((Self { width, height, data }, Sanitized { non_finite, negative }))
+        let mut data = Vec::with_capacity(bits.len());
+        let s = if bits.len() >= F16_TABLE_MIN_LEN && F16_TABLE_SCALES.contains(&scale_adjustment) {
+            F16_TABLE.with(|t| {
+                let mut t = t.borrow_mut();
+                let key = scale_adjustment.to_bits();
+                if t.as_ref().is_none_or(|(k, _)| *k != key) {
+                    *t = Some((key, f16_scale_table(scale_adjustment)));
+                }
+                t.as_ref().map(|(_, table)| f16_from_table(bits, table, &mut data))
+            })
+        } else {
+            None
+        };
+        let s = s.unwrap_or_else(|| f16_direct(bits, scale_adjustment, &mut data));
+        Ok((Self { width, height, data }, s))
     }
 
     /// Built from values the caller has already sanitised (finite, >= 0); crate-internal.
@@ -161,6 +160,104 @@ impl DepthMap {
     }
 }
 
+/// Block length of the f16 conversion loops (fixed-size inner loops with local counters
+/// vectorise).
+const F16_BLOCK: usize = 64;
+
+/// Maps at least this large convert through a per-scale table of all 65,536 f16 patterns
+/// (building it costs about as much as converting that many pixels directly; a lookup is
+/// much cheaper than the direct conversion).
+const F16_TABLE_MIN_LEN: usize = 1 << 16;
+
+/// Scales for which no finite non-zero f16 (|v| in [2^-24, 65504]) times the scale
+/// overflows f32 or rounds to zero: a value is then zeroed exactly when its bit pattern is
+/// NaN / infinite or negative non-zero, so the table path counts from the bits alone.
+const F16_TABLE_SCALES: std::ops::RangeInclusive<f64> = 1e-20..=1e20;
+
+/// The table of the last scale converted on this thread (CO3D frames of a sequence usually
+/// share one `scale_adjustment`).
+type F16Table = Box<[f32; 1 << 16]>;
+thread_local! {
+    static F16_TABLE: std::cell::RefCell<Option<(u64, F16Table)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// `f16(b) * scale` cleaned up, for every bit pattern `b` (index).
+fn f16_scale_table(scale: f64) -> F16Table {
+    let all: Vec<u16> = (0..=u16::MAX).collect();
+    let mut out = Vec::with_capacity(all.len());
+    f16_direct(&all, scale, &mut out);
+    match F16Table::try_from(out.into_boxed_slice()) {
+        Ok(t) => t,
+        // Unreachable (65,536 values in, 65,536 out); a zero table would be wrong, so
+        // convert again value by value into a fresh array.
+        Err(v) => Box::new(std::array::from_fn(|i| v.get(i).copied().unwrap_or(0.0))),
+    }
+}
+
+/// Appends the table's values for `bits` to `out`; counts from the bit patterns (valid
+/// for [`F16_TABLE_SCALES`] only).
+fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> Sanitized {
+    let (mut non_finite, mut negative) = (0usize, 0usize);
+    for block in bits.chunks(F16_BLOCK) {
+        let mut vals = [0.0f32; F16_BLOCK];
+        for (o, &b) in vals.iter_mut().zip(block) {
+            *o = table[usize::from(b)];
+        }
+        out.extend_from_slice(&vals[..block.len()]);
+        let (mut nf, mut ng) = (0u32, 0u32);
+        for &b in block {
+            let special = b & 0x7c00 == 0x7c00;
+            nf += u32::from(special);
+            ng += u32::from(!special & (b > 0x8000));
+        }
+        non_finite += nf as usize;
+        negative += ng as usize;
+    }
+    Sanitized { non_finite, negative }
+}
+
+/// Appends `f16(b) * scale` for `bits` to `out`: exact f16 -> f32 by integer arithmetic,
+/// the product in f64, the clean-up without branches (the same values and counts as the
+/// scalar path through [`DepthMap::from_f32`]; tested for all 65,536 bit patterns).
+fn f16_direct(bits: &[u16], scale: f64, out: &mut Vec<f32>) -> Sanitized {
+    let (mut non_finite, mut negative) = (0usize, 0usize);
+    for block in bits.chunks(F16_BLOCK) {
+        let mut vals = [0.0f32; F16_BLOCK];
+        let (mut nf, mut ng) = (0u32, 0u32);
+        for (o, &b) in vals.iter_mut().zip(block) {
+            let (x, special) = f16_bits_to_f32(b);
+            let x = (f64::from(x) * scale) as f32;
+            let finite = x.is_finite() & !special;
+            let neg = x < 0.0; // false for NaN and -0
+            nf += u32::from(!finite);
+            ng += u32::from(finite & neg);
+            *o = if finite & !neg { x } else { 0.0 };
+        }
+        out.extend_from_slice(&vals[..block.len()]);
+        non_finite += nf as usize;
+        negative += ng as usize;
+    }
+    Sanitized { non_finite, negative }
+}
+
+/// The value of an IEEE float16 bit pattern as f32 (exact) and whether it is infinite or NaN
+/// (exponent all ones; the returned value is then meaningless). Branch-free integer
+/// arithmetic, so that slice loops over it vectorise.
+#[inline(always)]
+fn f16_bits_to_f32(b: u16) -> (f32, bool) {
+    let h = u32::from(b);
+    let a = h & 0x7fff;
+    let sign = (h & 0x8000) << 16;
+    // Normal numbers: move the exponent and mantissa into place and rebias the exponent
+    // (127 - 15 = 112).
+    let normal = (a << 13) + (112 << 23);
+    // Zero and subnormals (a < 0x400 is the mantissa): mantissa * 2^-24, exact in f32.
+    let sub = (a as f32 * (1.0 / 16_777_216.0)).to_bits();
+    let mag = if a < 0x400 { sub } else { normal };
+    (f32::from_bits(mag | sign), a >= 0x7c00)
+}
+
 fn check_len(width: usize, height: usize, got: usize) -> Result<(), CoreError> {
     let expected = width.checked_mul(height).ok_or_else(|| {
         CoreError::InvalidGeometry(format!("depth size {width}x{height} overflows"))
@@ -178,8 +275,9 @@ mod tests {
     #[test]
     fn f16_bulk_conversion_matches_the_scalar_path_for_every_bit_pattern() {
         let bits: Vec<u16> = (0..=u16::MAX).collect();
-        // 1e35 overflows f32 for large finite f16 values (counted as non-finite).
-        for scale in [1.0, 0.37, 1e-3, 2.5, 1e35] {
+        // 1e35 overflows f32 for large finite f16 values (counted as non-finite); 1e-40
+        // makes f32 subnormals and underflows to (signed) zero.
+        for scale in [1.0, 0.37, 1e-3, 2.5, 1e35, 1e-40] {
             let scalar: Vec<f32> = bits
                 .iter()
                 .map(|&b| (f64::from(half::f16::from_bits(b).to_f32()) * scale) as f32)
@@ -190,7 +288,35 @@ mod tests {
             let differ =
                 got.data().iter().zip(want.data()).position(|(a, b)| a.to_bits() != b.to_bits());
             assert_eq!(differ, None, "scale {scale}: first differing bit pattern");
-            assert!(want_s.non_finite >= 2046 && want_s.negative >= 27000, "{want_s:?}");
+            if scale > 1e-30 {
+                assert!(want_s.non_finite >= 2046 && want_s.negative >= 27000, "{want_s:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn f16_table_path_equals_the_direct_path() {
+        let all: Vec<u16> = (0..=u16::MAX).collect();
+        // In-range scales (table path for maps this large) at both ends of the range.
+        for scale in [1.0, 0.37, 1e-3, 7.5, 1e-20, 1e20] {
+            assert!(F16_TABLE_SCALES.contains(&scale));
+            let mut direct = Vec::new();
+            let ds = f16_direct(&all, scale, &mut direct);
+            let mut table = Vec::new();
+            let ts = f16_from_table(&all, &f16_scale_table(scale), &mut table);
+            assert_eq!(ts, ds, "scale {scale}");
+            assert!(direct.iter().zip(&table).all(|(a, b)| a.to_bits() == b.to_bits()));
+            // A map larger than the table threshold, in an odd order and with a remainder
+            // block, through the public constructor (table, cached for the second call).
+            let bits: Vec<u16> = (0..F16_TABLE_MIN_LEN as u32 * 2 + 37)
+                .map(|i| (u64::from(i) * 40_503 % 65_536) as u16)
+                .collect();
+            for _ in 0..2 {
+                let (d, s) = DepthMap::from_f16_bits(bits.len(), 1, &bits, scale).unwrap();
+                let mut want = Vec::new();
+                assert_eq!(s, f16_direct(&bits, scale, &mut want));
+                assert!(d.data().iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
+            }
         }
     }
 
