@@ -267,6 +267,11 @@ fn decode_mask_png(bytes: &[u8], limits: &Limits) -> Result<Gray8, ErrorKind> {
     let mut buf = vec![0u8; reader.output_buffer_size().max(n)];
     let out = reader.next_frame(&mut buf).map_err(|e| ErrorKind::decode("PNG", e))?;
     let row = out.line_size;
+    if row == w as usize {
+        // Rows are contiguous (8-bit grey, not interlaced): the buffer is the mask.
+        buf.truncate(n);
+        return Ok(Gray8 { width: w, height: h, data: buf });
+    }
     let mut data = Vec::with_capacity(n);
     for r in 0..h as usize {
         let line = buf
@@ -298,12 +303,28 @@ pub(crate) fn apply_mask(
             format!("{}: mask is {}x{}, image is {w}x{h}", path.display(), mask.width, mask.height),
         ));
     }
-    // `keep` once per sample value, then a branch-free pass over the pixels.
-    let table: [bool; 256] = std::array::from_fn(|i| keep(i as u8));
-    for (z, &m) in depth.data_mut().iter_mut().zip(&mask.data) {
-        *z = if table[usize::from(m)] { *z } else { 0.0 };
-    }
+    zero_unkept(depth.data_mut(), &mask.data, keep);
     Ok(())
+}
+
+/// Sets `depth[i]` to 0 where `keep(mask[i])` is false. `keep` is evaluated once per sample
+/// value; when it keeps exactly the samples >= some threshold (every mask rule of the
+/// built-in adapters: `m != 0`, `m == 255`, `m / 255 > 0.1`), the pass is a vectorised
+/// comparison, else a branch-free table lookup.
+fn zero_unkept(depth: &mut [f32], mask: &[u8], keep: impl Fn(u8) -> bool) {
+    let table: [bool; 256] = std::array::from_fn(|i| keep(i as u8));
+    let threshold = table.iter().position(|&k| k).unwrap_or(256);
+    let bits = |z: f32, k: bool| f32::from_bits(z.to_bits() & 0u32.wrapping_sub(u32::from(k)));
+    if table[threshold..].iter().all(|&k| k) {
+        let t = threshold as u16;
+        for (z, &m) in depth.iter_mut().zip(mask) {
+            *z = bits(*z, u16::from(m) >= t);
+        }
+    } else {
+        for (z, &m) in depth.iter_mut().zip(mask) {
+            *z = bits(*z, table[usize::from(m)]);
+        }
+    }
 }
 
 /// A file-backed npz archive.
@@ -334,4 +355,47 @@ pub(crate) fn npz_f64s<const N: usize>(
             format!("{}: {key} has {n} values, expected {N}", path.display()),
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_unkept_matches_the_rule_for_threshold_and_other_rules() {
+        let n = 1000;
+        let mask: Vec<u8> = (0..n).map(|i| (i * 37 % 256) as u8).collect();
+        let depth: Vec<f32> =
+            (0..n).map(|i| if i % 7 == 0 { -0.0 } else { i as f32 * 0.25 }).collect();
+        let rules: [&dyn Fn(u8) -> bool; 6] = [
+            &|m| m != 0,
+            &|m| m == 255,
+            &|m| f64::from(m) / 255.0 > 0.1,
+            &|m| m % 3 == 0,
+            &|_| false,
+            &|_| true,
+        ];
+        for (r, keep) in rules.iter().enumerate() {
+            let mut got = depth.clone();
+            zero_unkept(&mut got, &mask, keep);
+            for i in 0..n {
+                let want = if keep(mask[i]) { depth[i] } else { 0.0 };
+                assert_eq!(got[i].to_bits(), want.to_bits(), "rule {r}, pixel {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn mask_png_decodes_to_its_samples() {
+        let (w, h) = (5u32, 3u32);
+        let data: Vec<u8> = (0..w * h).map(|i| (i * 17) as u8).collect();
+        let mut b = Vec::new();
+        let mut enc = png::Encoder::new(&mut b, w, h);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header().unwrap().write_image_data(&data).unwrap();
+        let g = decode_mask_png(&b, &Limits::default()).unwrap();
+        assert_eq!((g.width, g.height, g.data), (w, h, data));
+        assert!(decode_mask_png(&b[..b.len() / 2], &Limits::default()).is_err());
+    }
 }
