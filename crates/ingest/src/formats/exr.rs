@@ -75,9 +75,15 @@ fn decode_unguarded(bytes: &[u8], limits: &Limits) -> Result<ExrDepth, ErrorKind
     let ch = chans.swap_remove(i);
     let (half, data) = match ch.sample_data {
         FlatSamples::F16(v) => {
-            let mut out = vec![0f32; v.len()];
-            // F16C-vectorised where the CPU has it; the same values as `f16::to_f32`.
-            half::slice::HalfFloatSliceExt::convert_to_f32_slice(v.as_slice(), &mut out);
+            // F16C-vectorised where the CPU has it; the same values as `f16::to_f32`. Through a
+            // small buffer, so that the output is written once (no zero-filling first).
+            let mut out = Vec::with_capacity(v.len());
+            let mut buf = [0f32; 1024];
+            for c in v.chunks(buf.len()) {
+                let b = &mut buf[..c.len()];
+                half::slice::HalfFloatSliceExt::convert_to_f32_slice(c, b);
+                out.extend_from_slice(b);
+            }
             (true, out)
         }
         FlatSamples::F32(v) => (false, v),
@@ -142,6 +148,16 @@ mod tests {
         for (a, b) in h.data.iter().zip(&d) {
             assert!((a - b).abs() <= b * 1e-3, "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn half_samples_convert_exactly_across_chunks() {
+        // 2100 samples: the f16 -> f32 conversion runs in several 1024-sample pieces.
+        let (w, h) = (300, 7);
+        let d: Vec<f32> = (0..w * h).map(|i| (i as f32 * 0.37).sin() * 60.0 + 61.0).collect();
+        let e = decode_exr_depth(&encode_exr_depth(w, h, &d, true).unwrap(), &Limits::default());
+        let want: Vec<f32> = d.iter().map(|&v| f16::from_f32(v).to_f32()).collect();
+        assert_eq!(e.unwrap().data, want);
     }
 
     #[test]
