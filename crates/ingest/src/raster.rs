@@ -19,6 +19,16 @@
 //! * z-buffer: the smallest z wins; on an exact tie the triangle that comes first in `faces`
 //!   wins; fragments with `z > zfar` are discarded (pyrender's far plane).
 //!
+//! Cost (all of it exact: the output is the one of the plain per-pixel loop above, bit for
+//! bit; a unit test compares the two): each barycentric coordinate, evaluated as above, is a
+//! monotone function of `u` along a row (every rounded operation in it is monotone), so the
+//! covered pixels of a row form one interval; rows of wide triangles find its ends by
+//! bisection on each edge and evaluate only the pixels inside, narrow ones scan and stop after
+//! the interval. The z-buffer holds the largest accepted `1/z` (the nearest surface: `1/x`
+//! rounded is non-increasing, so the depth `1 / max(1/z)` is the smallest `z`) and the far
+//! plane is the smallest `1/z` whose rounded reciprocal is `<= zfar`, so no fragment divides.
+//! Triangles are clipped without allocating.
+//!
 //! Parallelism: triangles are clipped and projected in parallel (rayon, collected in face
 //! order), binned into bands of [`BAND_ROWS`] rows in face order, and bands are rasterised in
 //! parallel, each band visiting its triangles in face order. Every pixel is therefore a pure
@@ -110,7 +120,7 @@ pub fn render_depth(
         .par_iter()
         .flat_map_iter(|f| {
             let corners = f.map(|i| cam_pts[i as usize]);
-            clip_project(&corners, cam.znear, &k, h)
+            clip_project(&corners, cam.znear, &k, h).into_iter().flatten()
         })
         .collect();
     let nbands = h.div_ceil(BAND_ROWS);
@@ -120,61 +130,88 @@ pub fn render_depth(
             bin.push(i as u32);
         }
     }
-    let mut zbuf = vec![f64::INFINITY; w * h];
-    zbuf.par_chunks_mut(BAND_ROWS * w).zip(bins.par_iter()).enumerate().for_each(
+    let min_inv_z = min_inv_z(cam.zfar);
+    // The largest accepted 1/z per pixel, 0 = none.
+    let mut inv_buf = vec![0.0f64; w * h];
+    inv_buf.par_chunks_mut(BAND_ROWS * w).zip(bins.par_iter()).enumerate().for_each(
         |(b, (band, bin))| {
             let r0 = b * BAND_ROWS;
             let r1 = (r0 + band.len() / w).min(h);
             for &ti in bin {
-                raster_tri(&tris[ti as usize], band, r0, r1, w, cam.zfar);
+                raster_tri(&tris[ti as usize], band, r0, r1, w, min_inv_z);
             }
         },
     );
-    Ok(zbuf.into_iter().map(|z| if z.is_finite() { z as f32 } else { 0.0 }).collect())
+    Ok(inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { 0.0 }).collect())
 }
 
-/// Clips a camera-frame triangle against `z >= znear` and projects the pieces.
-fn clip_project(c: &[[f64; 3]; 3], znear: f64, k: &Intrinsics, h: usize) -> Vec<ScreenTri> {
-    let mut poly: Vec<[f64; 3]> = Vec::with_capacity(4);
+/// The smallest `q > 0` with `1 / q` (rounded) `<= zfar`: since the rounded reciprocal is
+/// non-increasing, a fragment passes the far plane exactly when its `1/z >= ` this.
+fn min_inv_z(zfar: f64) -> f64 {
+    let mut t = 1.0 / zfar;
+    if !(t > 0.0 && t.is_finite()) {
+        return 0.0;
+    }
+    let up = |x: f64| f64::from_bits(x.to_bits() + 1);
+    let down = |x: f64| f64::from_bits(x.to_bits() - 1);
+    while 1.0 / t > zfar {
+        t = up(t);
+    }
+    while t > f64::MIN_POSITIVE && 1.0 / down(t) <= zfar {
+        t = down(t);
+    }
+    t
+}
+
+/// Clips a camera-frame triangle against `z >= znear` and projects the pieces (at most two).
+fn clip_project(c: &[[f64; 3]; 3], znear: f64, k: &Intrinsics, h: usize) -> [Option<ScreenTri>; 2] {
+    let mut poly = [[0.0f64; 3]; 4];
+    let mut n = 0;
     for i in 0..3 {
         let (a, b) = (c[i], c[(i + 1) % 3]);
         let (ina, inb) = (a[2] >= znear, b[2] >= znear);
         if ina {
-            poly.push(a);
+            poly[n] = a;
+            n += 1;
         }
         if ina != inb {
             let t = (znear - a[2]) / (b[2] - a[2]);
-            poly.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), znear]);
+            poly[n] = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), znear];
+            n += 1;
         }
     }
-    if poly.len() < 3 {
-        return Vec::new();
+    let mut out = [None, None];
+    if n < 3 {
+        return out;
     }
-    let proj: Vec<[f64; 3]> = poly
-        .iter()
-        .map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy, 1.0 / p[2]])
-        .collect();
-    (1..proj.len() - 1)
-        .filter_map(|i| {
-            let p = [proj[0], proj[i], proj[i + 1]];
-            let vmin = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).ceil().max(0.0);
-            let vmax = p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).floor();
-            if !(vmin.is_finite() && vmax.is_finite()) || vmax < vmin || vmin > (h - 1) as f64 {
-                return None;
-            }
-            let rows = (vmin as usize, (vmax.min((h - 1) as f64)) as usize);
-            Some(ScreenTri { p, rows })
-        })
-        .collect()
+    let proj = poly.map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy, 1.0 / p[2]]);
+    for (slot, i) in out.iter_mut().zip(1..n - 1) {
+        let p = [proj[0], proj[i], proj[i + 1]];
+        let vmin = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).ceil().max(0.0);
+        let vmax = p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).floor();
+        if !(vmin.is_finite() && vmax.is_finite()) || vmax < vmin || vmin > (h - 1) as f64 {
+            continue;
+        }
+        let rows = (vmin as usize, (vmax.min((h - 1) as f64)) as usize);
+        *slot = Some(ScreenTri { p, rows });
+    }
+    out
 }
 
 /// Edge function: twice the signed area of (a, b, p).
+#[inline(always)]
 fn edge(a: &[f64; 3], b: &[f64; 3], x: f64, y: f64) -> f64 {
     (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0])
 }
 
-/// Draws one triangle into rows `r0..r1` of a band (`band[(r - r0) * w + u]`).
-fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, zfar: f64) {
+/// Rows narrower than this are scanned pixel by pixel; wider ones bisect the covered span.
+const BISECT_MIN_WIDTH: usize = 12;
+/// Coordinates beyond this magnitude take the plain loop (no overflow can break monotonicity).
+const MONOTONE_MAX_COORD: f64 = 1e30;
+
+/// Draws one triangle into rows `r0..r1` of a band (`band[(r - r0) * w + u]` holds the largest
+/// accepted `1/z`).
+fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, min_inv_z: f64) {
     let [p0, p1, p2] = &t.p;
     let area = edge(p0, p1, p2[0], p2[1]);
     if area.abs() < 1e-300 || !area.is_finite() {
@@ -189,25 +226,200 @@ fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, z
     let (u0, u1) = (umin as usize, umax as usize);
     let rs = t.rows.0.max(r0);
     let re = (t.rows.1 + 1).min(r1);
+    // The three edges as (a, b) of `edge(a, b, ..)`, in barycentric order.
+    let edges = [(p1, p2), (p2, p0), (p0, p1)];
+    // A finite area leaves only finite x, y; 1/z is finite and positive (z >= znear).
+    let small = t.p.iter().all(|q| q.iter().all(|c| c.abs() < MONOTONE_MAX_COORD));
+    let bisect = small && u1 - u0 + 1 >= BISECT_MIN_WIDTH;
+    let bary = |x: f64, y: f64| edges.map(|(a, b)| edge(a, b, x, y) * inv_area);
+    let covered = |b: &[f64; 3]| !(b[0] < -EDGE_EPS || b[1] < -EDGE_EPS || b[2] < -EDGE_EPS);
+    let put = |slot: &mut f64, b: [f64; 3]| {
+        let inv_z = b[0] * p0[2] + b[1] * p1[2] + b[2] * p2[2];
+        if inv_z > 0.0 && inv_z >= min_inv_z && inv_z > *slot {
+            *slot = inv_z;
+        }
+    };
     for r in rs..re {
         let y = r as f64;
         let row = &mut band[(r - r0) * w..(r - r0 + 1) * w];
-        for (u, z_slot) in row.iter_mut().enumerate().take(u1 + 1).skip(u0) {
-            let x = u as f64;
-            let b0 = edge(p1, p2, x, y) * inv_area;
-            let b1 = edge(p2, p0, x, y) * inv_area;
-            let b2 = edge(p0, p1, x, y) * inv_area;
-            if b0 < -EDGE_EPS || b1 < -EDGE_EPS || b2 < -EDGE_EPS {
-                continue;
+        if !bisect {
+            let mut seen = false;
+            for (u, slot) in row.iter_mut().enumerate().take(u1 + 1).skip(u0) {
+                let b = bary(u as f64, y);
+                if !covered(&b) {
+                    if seen && small {
+                        break; // past the row's covered interval
+                    }
+                    continue;
+                }
+                seen = true;
+                put(slot, b);
             }
-            let inv_z = b0 * p0[2] + b1 * p1[2] + b2 * p2[2];
-            if inv_z <= 0.0 {
-                continue;
+            continue;
+        }
+        let Some((lo, hi)) = covered_span(&edges, inv_area, y, u0, u1) else { continue };
+        let Some(span) = row.get_mut(lo..=hi) else { continue };
+        // Branch-free (vectorisable): every pixel of the span is covered; `x` counts exactly.
+        let mut x = lo as f64;
+        for slot in span {
+            let b = bary(x, y);
+            let inv_z = b[0] * p0[2] + b[1] * p1[2] + b[2] * p2[2];
+            // `slot >= 0`, so `inv_z > slot` implies `inv_z > 0`; NaN is never accepted.
+            let cand = if inv_z >= min_inv_z { inv_z } else { 0.0 };
+            *slot = slot.max(cand);
+            x += 1.0;
+        }
+    }
+}
+
+/// The interval of `u0..=u1` on row `y` where every barycentric coordinate is
+/// `>= -EDGE_EPS`, found by bisection on each edge (each coordinate is monotone in `u`).
+fn covered_span(
+    edges: &[(&[f64; 3], &[f64; 3]); 3],
+    inv_area: f64,
+    y: f64,
+    u0: usize,
+    u1: usize,
+) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (u0, u1);
+    for &(a, b) in edges {
+        // (No NaN here: coordinates below MONOTONE_MAX_COORD cannot overflow.)
+        let ok = |u: usize| edge(a, b, u as f64, y) * inv_area >= -EDGE_EPS;
+        // d/du of the coordinate has the sign of -(b.y - a.y) * inv_area.
+        let slope = b[1] - a[1];
+        if slope == 0.0 {
+            if !ok(lo) {
+                return None;
             }
-            let z = 1.0 / inv_z;
-            if z <= zfar && z < *z_slot {
-                *z_slot = z;
+            continue;
+        }
+        let falling = (slope > 0.0) == (inv_area > 0.0);
+        if falling {
+            // Covered on a prefix: the last covered u in lo..=hi.
+            if !ok(lo) {
+                return None;
+            }
+            if !ok(hi) {
+                let (mut good, mut bad) = (lo, hi);
+                while bad - good > 1 {
+                    let mid = good + (bad - good) / 2;
+                    if ok(mid) {
+                        good = mid;
+                    } else {
+                        bad = mid;
+                    }
+                }
+                hi = good;
+            }
+        } else {
+            // Covered on a suffix: the first covered u in lo..=hi.
+            if !ok(hi) {
+                return None;
+            }
+            if !ok(lo) {
+                let (mut bad, mut good) = (lo, hi);
+                while good - bad > 1 {
+                    let mid = bad + (good - bad) / 2;
+                    if ok(mid) {
+                        good = mid;
+                    } else {
+                        bad = mid;
+                    }
+                }
+                lo = good;
             }
         }
+    }
+    Some((lo, hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The plain per-pixel loop the module docs define (every bbox pixel tested, `z = 1 / (1/z)`
+    /// per fragment, min-z buffer), the reference the fast path must equal bit for bit.
+    fn reference(t: &ScreenTri, zbuf: &mut [f64], w: usize, h: usize, zfar: f64) {
+        let [p0, p1, p2] = &t.p;
+        let area = edge(p0, p1, p2[0], p2[1]);
+        if area.abs() < 1e-300 || !area.is_finite() {
+            return;
+        }
+        let inv_area = 1.0 / area;
+        let umin = p0[0].min(p1[0]).min(p2[0]).ceil().max(0.0);
+        let umax = p0[0].max(p1[0]).max(p2[0]).floor().min((w - 1) as f64);
+        if umax < umin {
+            return;
+        }
+        for r in t.rows.0..(t.rows.1 + 1).min(h) {
+            for u in umin as usize..=umax as usize {
+                let (x, y) = (u as f64, r as f64);
+                let b0 = edge(p1, p2, x, y) * inv_area;
+                let b1 = edge(p2, p0, x, y) * inv_area;
+                let b2 = edge(p0, p1, x, y) * inv_area;
+                if b0 < -EDGE_EPS || b1 < -EDGE_EPS || b2 < -EDGE_EPS {
+                    continue;
+                }
+                let inv_z = b0 * p0[2] + b1 * p1[2] + b2 * p2[2];
+                if inv_z <= 0.0 {
+                    continue;
+                }
+                let z = 1.0 / inv_z;
+                let slot = &mut zbuf[r * w + u];
+                if z <= zfar && z < *slot {
+                    *slot = z;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fast_rasteriser_equals_the_plain_loop_bit_for_bit() {
+        let (w, h) = (97usize, 61usize);
+        let k = Intrinsics { fx: 70.0, fy: 68.0, cx: 48.3, cy: 30.1 };
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (znear, zfar) = (0.05, 6.0);
+        let mut tris = Vec::new();
+        for i in 0..3000 {
+            // Small, large, slivers and triangles crossing the near plane or the far plane.
+            let size = [0.02, 0.3, 3.0][i % 3];
+            let c = [rnd() * 4.0 - 2.0, rnd() * 3.0 - 1.5, rnd() * 7.0 - 0.5];
+            let mut v = [[0.0; 3]; 3];
+            for q in &mut v {
+                *q = [c[0] + (rnd() - 0.5) * size, c[1] + (rnd() - 0.5) * size, c[2]];
+                q[2] += (rnd() - 0.5) * size;
+            }
+            if i % 7 == 0 {
+                v[2] = [v[0][0] + 1e-7, v[0][1] + 2.0, v[0][2]]; // a sliver
+            }
+            tris.extend(clip_project(&v, znear, &k, h).into_iter().flatten());
+        }
+        assert!(tris.len() > 1500, "{}", tris.len());
+        let mut zref = vec![f64::INFINITY; w * h];
+        let mut inv = vec![0.0f64; w * h];
+        let min_inv = min_inv_z(zfar);
+        for t in &tris {
+            reference(t, &mut zref, w, h, zfar);
+            raster_tri(t, &mut inv, 0, h, w, min_inv);
+        }
+        let mut covered = 0;
+        for (a, b) in zref.iter().zip(&inv) {
+            let fast = if *b > 0.0 { 1.0 / b } else { f64::INFINITY };
+            assert_eq!(a.to_bits(), fast.to_bits(), "{a} vs {fast}");
+            covered += usize::from(a.is_finite());
+        }
+        assert!(covered > w * h / 2, "{covered}");
+        // The far-plane threshold is the exact boundary.
+        for zf in [20.0, 6.0, 0.3, 1e-3, 7.123_456_789] {
+            let t = min_inv_z(zf);
+            assert!(1.0 / t <= zf && 1.0 / f64::from_bits(t.to_bits() - 1) > zf, "{zf}");
+        }
+        assert_eq!(min_inv_z(f64::INFINITY), 0.0);
     }
 }

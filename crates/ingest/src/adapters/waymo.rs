@@ -46,8 +46,8 @@
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use geloc_core::convert::waymo::{intrinsics as waymo_intrinsics, world_from_cam};
-use geloc_core::DepthMap;
+use geloc_core::convert::waymo::{intrinsics as waymo_intrinsics, world_from_cam, Distortion};
+use geloc_core::{DepthMap, Intrinsics};
 
 use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
@@ -56,13 +56,15 @@ use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::image_size::{image_dimensions, ImageEncoding};
 use crate::formats::tfrecord::TfRecordReader;
 use crate::formats::waymo_camera::{
-    is_distorted, project_depth, remove_hidden, surface_zbuffer, undistort,
+    depth_from_projection, is_distorted, project_points, remove_hidden, surface_from_projection,
+    undistort_map, undistort_with,
 };
 use crate::formats::waymo_lidar::{frame_points, LidarPoints};
 use crate::formats::waymo_proto::{decode_frame, CameraImage, Context, Frame, Transform};
 use crate::limits::Limits;
 use crate::store::rgb::{decode_rgb8, encode_jpeg};
 use crate::store::RgbEncoding;
+use crate::undistort::UndistortMap;
 
 /// The Waymo adapter.
 #[derive(Debug, Clone, Copy, Default)]
@@ -152,6 +154,7 @@ impl Adapter for Waymo {
             return Err(AdapterError::Missing { path, what: "Waymo segment .tfrecord" });
         }
         let mut context: Option<Context> = None;
+        let mut maps = MapCache::default();
         for (index, record) in TfRecordReader::open(&path, limits)?.enumerate() {
             let record = record?;
             let frame = decode_frame(&record).map_err(|k| {
@@ -167,12 +170,20 @@ impl Adapter for Waymo {
                 }
             }
             let ctx = context.clone().unwrap_or_default();
-            if read_frame(scene, &path, index, &frame, &ctx, limits, sink).is_break() {
+            let seg = Segment { scene, path: &path, limits };
+            if read_frame(&seg, index, &frame, &ctx, &mut maps, sink).is_break() {
                 break;
             }
         }
         Ok(())
     }
+}
+
+/// What every frame of a segment shares.
+struct Segment<'a> {
+    scene: &'a SceneRef,
+    path: &'a Path,
+    limits: &'a Limits,
 }
 
 struct FrameCtx<'a> {
@@ -182,30 +193,69 @@ struct FrameCtx<'a> {
     limits: &'a Limits,
 }
 
+/// Most undistortion maps kept per segment (a segment has five cameras with fixed intrinsics).
+const MAX_MAPS: usize = 8;
+
+/// The undistortion maps of a segment's cameras, built once per camera (keyed by its name,
+/// intrinsics and distortion bit patterns and image size) instead of once per image.
+#[derive(Default)]
+struct MapCache {
+    maps: Vec<([u64; 11], UndistortMap)>,
+}
+
+impl MapCache {
+    fn get(
+        &mut self,
+        cam: i32,
+        k: &Intrinsics,
+        dist: &Distortion,
+        w: usize,
+        h: usize,
+    ) -> &UndistortMap {
+        let mut key = [0u64; 11];
+        let vals = [k.fx, k.fy, k.cx, k.cy, dist[0], dist[1], dist[2], dist[3], dist[4]];
+        for (o, v) in key.iter_mut().zip(vals) {
+            *o = v.to_bits();
+        }
+        key[9] = (w as u64) << 32 | h as u64;
+        key[10] = u64::from(cam as u32);
+        let at = match self.maps.iter().position(|(k2, _)| *k2 == key) {
+            Some(i) => i,
+            None => {
+                if self.maps.len() >= MAX_MAPS {
+                    self.maps.remove(0);
+                }
+                self.maps.push((key, undistort_map(k, dist, w, h)));
+                self.maps.len() - 1
+            }
+        };
+        &self.maps[at].1
+    }
+}
+
 /// Emits the views (or skips) of one frame, cameras in name order.
 fn read_frame(
-    scene: &SceneRef,
-    path: &Path,
+    seg: &Segment<'_>,
     index: usize,
     frame: &Frame,
     ctx: &Context,
-    limits: &Limits,
+    maps: &mut MapCache,
     sink: &mut Sink<'_>,
 ) -> ControlFlow<()> {
-    let lidar = frame_points(frame, &ctx.laser_calibrations, limits)
+    let lidar = frame_points(frame, &ctx.laser_calibrations, seg.limits)
         .map_err(|e| format!("record {index}: {e}"));
-    let fc = FrameCtx { scene, path, lidar: &lidar, limits };
+    let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar: &lidar, limits: seg.limits };
     let mut images: Vec<&CameraImage> = frame.images.iter().collect();
     images.sort_by_key(|i| i.name.unwrap_or(0));
     for img in images {
         let cam = img.name.unwrap_or(0);
         let frame_id = format!("{index:05}_{cam}");
-        let item = match camera_view(&fc, &frame_id, img, ctx) {
+        let item = match camera_view(&fc, &frame_id, img, ctx, maps) {
             Ok(v) => SceneItem::View(Box::new(v)),
             Err((reason, detail)) => SceneItem::Skipped(Skip {
-                scene: scene.name.clone(),
+                scene: fc.scene.name.clone(),
                 frame_id: Some(frame_id),
-                path: path.to_path_buf(),
+                path: fc.path.to_path_buf(),
                 reason,
                 detail: format!("record {index}: {detail}"),
             }),
@@ -243,6 +293,7 @@ fn camera_view(
     frame_id: &str,
     img: &CameraImage,
     ctx: &Context,
+    maps: &mut MapCache,
 ) -> Result<RawView, Fault> {
     let cam = img.name.unwrap_or(0);
     let cal = ctx
@@ -289,8 +340,13 @@ fn camera_view(
         }
     }
     let rgb_bytes = match &rgb {
-        Some(rgb) => encode_jpeg(&undistort(rgb, &k, &dist), UNDISTORTED_JPEG_QUALITY)
-            .map_err(|e| ("bad_image", format!("camera {cam}: re-encoding: {e}")))?,
+        Some(rgb) => {
+            let map = maps.get(cam, &k, &dist, w as usize, h as usize);
+            let und = undistort_with(rgb, map)
+                .ok_or(("bad_image", format!("camera {cam}: decoded size differs")))?;
+            encode_jpeg(&und, UNDISTORTED_JPEG_QUALITY)
+                .map_err(|e| ("bad_image", format!("camera {cam}: re-encoding: {e}")))?
+        }
         None => bytes.to_vec(),
     };
     let lidar = fc.lidar.as_ref().map_err(|e| ("bad_range_image", e.clone()))?;
@@ -298,8 +354,10 @@ fn camera_view(
         None
     } else {
         let (w, h) = (w as usize, h as usize);
-        let (mut d, _) = project_depth(&lidar.points, &pose, &k, w, h);
-        remove_hidden(&mut d, &surface_zbuffer(lidar, &pose, &k, w, h));
+        // One projection of the points per camera, shared by the depth and the surface.
+        let proj = project_points(&lidar.points, &pose, &k, w, h);
+        let (mut d, _) = depth_from_projection(&proj);
+        remove_hidden(&mut d, &surface_from_projection(lidar, &proj));
         Some(d)
     };
     Ok(RawView {

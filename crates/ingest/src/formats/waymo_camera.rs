@@ -19,6 +19,7 @@ use nalgebra::Point3;
 
 use crate::formats::waymo_lidar::LidarPoints;
 use crate::store::Rgb8;
+use crate::undistort::{SourceRegion, UndistortMap};
 
 /// Nearest camera-frame depth (metres) a lidar point may have to be projected.
 pub const MIN_Z: f64 = 0.1;
@@ -38,35 +39,93 @@ pub fn distort(d: &Distortion, x: f64, y: f64) -> (f64, f64) {
     (xd, yd)
 }
 
-/// The pinhole (undistorted) image of `img` for intrinsics `k` and distortion `d`.
+/// The resampling map of [`undistort`] for a `w x h` camera (build it once per camera and
+/// use [`undistort_with`]): output pixel `(u, v)` samples `K · distort(K⁻¹ (u, v, 1))`, inside
+/// `[0, W-1) x [0, H-1)` only (both bilinear taps in the image), bilinearly in the fixed point
+/// of [`crate::undistort`] (1/2048 px).
+pub fn undistort_map(k: &Intrinsics, d: &Distortion, w: usize, h: usize) -> UndistortMap {
+    UndistortMap::from_normalized(k, w, h, SourceRegion::HalfOpen, |a, b| {
+        let (xd, yd) = distort(d, a, b);
+        (k.fx * xd + k.cx, k.fy * yd + k.cy)
+    })
+}
+
+/// `img` resampled by `map` (from [`undistort_map`] of the image's size; `None` otherwise).
+pub fn undistort_with(img: &Rgb8, map: &UndistortMap) -> Option<Rgb8> {
+    if (map.width, map.height) != (img.width as usize, img.height as usize) {
+        return None;
+    }
+    let data = map.remap_u8(&img.data, 3).ok()?;
+    Some(Rgb8 { width: img.width, height: img.height, data })
+}
+
+/// The pinhole (undistorted) image of `img` for intrinsics `k` and distortion `d` (black
+/// where the source falls outside the image).
 pub fn undistort(img: &Rgb8, k: &Intrinsics, d: &Distortion) -> Rgb8 {
-    let (w, h) = (img.width as usize, img.height as usize);
-    let mut out = vec![0u8; w * h * 3];
-    let src = &img.data;
-    for v in 0..h {
-        for u in 0..w {
-            let (xd, yd) = distort(d, (u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy);
-            let (su, sv) = (k.fx * xd + k.cx, k.fy * yd + k.cy);
-            let (u0, v0) = (su.floor(), sv.floor());
-            if u0.is_nan() || v0.is_nan() || u0 < 0.0 || v0 < 0.0 {
-                continue;
-            }
-            if u0 + 1.0 >= w as f64 || v0 + 1.0 >= h as f64 {
-                continue;
-            }
-            let (a, b) = (su - u0, sv - v0);
-            let (iu, iv) = (u0 as usize, v0 as usize);
-            for c in 0..3 {
-                let px = |uu: usize, vv: usize| f64::from(src[3 * (vv * w + uu) + c]);
-                let val = (1.0 - a) * (1.0 - b) * px(iu, iv)
-                    + a * (1.0 - b) * px(iu + 1, iv)
-                    + (1.0 - a) * b * px(iu, iv + 1)
-                    + a * b * px(iu + 1, iv + 1);
-                out[3 * (v * w + u) + c] = val.round().clamp(0.0, 255.0) as u8;
-            }
+    let map = undistort_map(k, d, img.width as usize, img.height as usize);
+    undistort_with(img, &map).unwrap_or_else(|| Rgb8 {
+        width: img.width,
+        height: img.height,
+        data: vec![0; img.data.len()],
+    })
+}
+
+/// Lidar points projected into one pinhole camera, once per camera (shared by
+/// [`depth_from_projection`] and [`surface_from_projection`]).
+#[derive(Debug, Clone)]
+pub struct CameraProjection {
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// Per point: `(fx x / z + cx, fy y / z + cy, z)` in the camera frame; `None` when
+    /// `z <= MIN_Z` (or NaN).
+    pub uvz: Vec<Option<[f64; 3]>>,
+    /// Per point: [`OUT_LEFT`] | [`OUT_RIGHT`] | [`OUT_TOP`] | [`OUT_BOTTOM`] (the pixel-centre
+    /// rectangle `[0, W-1] x [0, H-1]`), or [`OUT_BEHIND`] for `None`.
+    pub code: Vec<u8>,
+}
+
+/// Outcode: `u < 0`.
+pub const OUT_LEFT: u8 = 1;
+/// Outcode: `u > W - 1`.
+pub const OUT_RIGHT: u8 = 2;
+/// Outcode: `v < 0`.
+pub const OUT_TOP: u8 = 4;
+/// Outcode: `v > H - 1`.
+pub const OUT_BOTTOM: u8 = 8;
+/// Outcode: not in front of the camera (`z <= MIN_Z`), or no point.
+pub const OUT_BEHIND: u8 = 16;
+
+/// Projects `points` (world frame) into a pinhole camera of size `w x h`.
+pub fn project_points(
+    points: &[Point3<f64>],
+    world_from_cam: &WorldFromCam,
+    k: &Intrinsics,
+    w: usize,
+    h: usize,
+) -> CameraProjection {
+    let cam_from_world = world_from_cam.inverse();
+    let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
+    let mut uvz = Vec::with_capacity(points.len());
+    let mut code = Vec::with_capacity(points.len());
+    for p in points {
+        let q = cam_from_world.apply(p);
+        if q.z > MIN_Z {
+            let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
+            uvz.push(Some([u, v, q.z]));
+            code.push(
+                (if u < 0.0 { OUT_LEFT } else { 0 })
+                    | (if u > wm { OUT_RIGHT } else { 0 })
+                    | (if v < 0.0 { OUT_TOP } else { 0 })
+                    | (if v > hm { OUT_BOTTOM } else { 0 }),
+            );
+        } else {
+            uvz.push(None);
+            code.push(OUT_BEHIND);
         }
     }
-    Rgb8 { width: img.width, height: img.height, data: out }
+    CameraProjection { width: w, height: h, uvz, code }
 }
 
 /// Sparse z-depth of `points` (world frame) seen by a pinhole camera of size `w x h`;
@@ -78,22 +137,30 @@ pub fn project_depth(
     w: usize,
     h: usize,
 ) -> (DepthMap, usize) {
-    let cam_from_world = world_from_cam.inverse();
+    depth_from_projection(&project_points(points, world_from_cam, k, w, h))
+}
+
+/// [`project_depth`] of an existing projection: pixel `(round(u), round(v))` of each point in
+/// front receives its z, the nearest wins.
+pub fn depth_from_projection(proj: &CameraProjection) -> (DepthMap, usize) {
+    let (w, h) = (proj.width, proj.height);
     let mut depth = DepthMap::zeros(w, h);
     let data = depth.data_mut();
     let (wf, hf) = (w as f64, h as f64);
-    for p in points {
-        let q = cam_from_world.apply(p);
-        if q.z.is_nan() || q.z <= MIN_Z {
+    for (q, &code) in proj.uvz.iter().zip(&proj.code) {
+        // The outcodes are of the pixel-centre rectangle; a point up to half a pixel outside
+        // it still rounds into the image, so only "behind" rejects before rounding.
+        let Some([su, sv, z]) = *q else { continue };
+        if code & OUT_BEHIND != 0 {
             continue;
         }
-        let u = (k.fx * q.x / q.z + k.cx + 0.5).floor();
-        let v = (k.fy * q.y / q.z + k.cy + 0.5).floor();
+        let u = (su + 0.5).floor();
+        let v = (sv + 0.5).floor();
         if u.is_nan() || v.is_nan() || u < 0.0 || v < 0.0 || u >= wf || v >= hf {
             continue;
         }
-        let cell = &mut data[v as usize * w + u as usize];
-        let z = q.z as f32;
+        let Some(cell) = data.get_mut(v as usize * w + u as usize) else { continue };
+        let z = z as f32;
         if *cell == 0.0 || z < *cell {
             *cell = z;
         }
@@ -122,23 +189,39 @@ pub fn surface_zbuffer(
     w: usize,
     h: usize,
 ) -> Vec<f32> {
-    let cam_from_world = world_from_cam.inverse();
-    let proj: Vec<Option<[f64; 3]>> = lidar
-        .points
-        .iter()
-        .map(|p| {
-            let q = cam_from_world.apply(p);
-            (q.z > MIN_Z).then(|| [k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy, q.z])
-        })
-        .collect();
+    surface_from_projection(lidar, &project_points(&lidar.points, world_from_cam, k, w, h))
+}
+
+/// [`surface_zbuffer`] of an existing projection of `lidar.points`. Triangles whose three
+/// vertices lie beyond the same side of the image rectangle are skipped before set-up (they
+/// cover no pixel centre), which leaves the result unchanged.
+pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> Vec<f32> {
+    let (w, h) = (proj.width, proj.height);
     let mut zbuf = vec![f32::INFINITY; w * h];
     let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
     for g in &lidar.grids {
+        // Per cell: the outcode of its point, OUT_BEHIND without one.
+        let codes: Vec<u8> = g
+            .cells
+            .iter()
+            .map(|c| c.and_then(|(i, _)| proj.code.get(i as usize).copied()).unwrap_or(OUT_BEHIND))
+            .collect();
+        let code = |i: usize, j: usize| codes.get(i * g.width + j).copied().unwrap_or(OUT_BEHIND);
         for i in 0..g.height.saturating_sub(1) {
             for j in 0..g.width {
                 let jn = (j + 1) % g.width;
+                let cq = [code(i, j), code(i, jn), code(i + 1, j), code(i + 1, jn)];
+                // No triangle of the quad can be drawn when every corner is out on one side
+                // (or behind, which rejects any triangle using that corner).
+                if cq[0] & cq[1] & cq[2] & cq[3] != 0 {
+                    continue;
+                }
                 let quad = [g.get(i, j), g.get(i, jn), g.get(i + 1, j), g.get(i + 1, jn)];
                 for tri in [[0, 1, 2], [1, 3, 2]] {
+                    let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
+                    if (tc[0] | tc[1] | tc[2]) & OUT_BEHIND != 0 || tc[0] & tc[1] & tc[2] != 0 {
+                        continue;
+                    }
                     let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]])
                     else {
                         continue;
@@ -147,7 +230,7 @@ pub fn surface_zbuffer(
                     if hi > lo * SURFACE_RANGE_RATIO {
                         continue;
                     }
-                    let get = |v: (u32, f32)| proj.get(v.0 as usize).copied().flatten();
+                    let get = |v: (u32, f32)| proj.uvz.get(v.0 as usize).copied().flatten();
                     if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
                         raster(&mut zbuf, w, h, [pa, pb, pc], max_extent);
                     }
@@ -158,7 +241,10 @@ pub fn surface_zbuffer(
     zbuf
 }
 
-/// Min-z rasterisation of one screen-space triangle (1/z interpolated linearly).
+/// Min-z rasterisation of one screen-space triangle (1/z interpolated linearly, with the
+/// reciprocals of the area and of the three z taken once per triangle, so no pixel divides
+/// but for the final `1 / (1/z)`). A pixel is covered when all three barycentric coordinates
+/// are `>= 0`, tested by the signs of the edge functions and the area.
 fn raster(zbuf: &mut [f32], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f64) {
     let umin = t[0][0].min(t[1][0]).min(t[2][0]);
     let umax = t[0][0].max(t[1][0]).max(t[2][0]);
@@ -177,23 +263,30 @@ fn raster(zbuf: &mut [f32], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f6
     if area.abs() < 1e-12 {
         return;
     }
+    let positive = area > 0.0;
+    let inv_area = 1.0 / area;
+    let iz = [1.0 / t[0][2], 1.0 / t[1][2], 1.0 / t[2][2]];
     for y in y0 as usize..=y1 as usize {
+        let py = y as f64;
+        let Some(row) = zbuf.get_mut(y * w..(y + 1) * w) else { return };
         for x in x0 as usize..=x1 as usize {
-            let (px, py) = (x as f64, y as f64);
+            let px = x as f64;
             let edge = |a: [f64; 3], b: [f64; 3]| {
                 (b[0] - a[0]) * (py - a[1]) - (px - a[0]) * (b[1] - a[1])
             };
-            let l0 = edge(t[1], t[2]) / area;
-            let l1 = edge(t[2], t[0]) / area;
-            let l2 = edge(t[0], t[1]) / area;
-            if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
+            let e = [edge(t[1], t[2]), edge(t[2], t[0]), edge(t[0], t[1])];
+            // A barycentric coordinate `e / area` is negative when `e` is non-zero with the
+            // opposite sign of `area`.
+            let outside = |e: f64| if positive { e < 0.0 } else { e > 0.0 };
+            if outside(e[0]) || outside(e[1]) || outside(e[2]) {
                 continue;
             }
-            let inv = l0 / t[0][2] + l1 / t[1][2] + l2 / t[2][2];
+            let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
             let z = (1.0 / inv) as f32;
-            let cell = &mut zbuf[y * w + x];
-            if z < *cell {
-                *cell = z;
+            if let Some(cell) = row.get_mut(x) {
+                if z < *cell {
+                    *cell = z;
+                }
             }
         }
     }

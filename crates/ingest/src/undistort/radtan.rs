@@ -5,7 +5,7 @@
 
 use geloc_core::Intrinsics;
 
-use super::UndistortError;
+use super::{SourceRegion, UndistortError, UndistortMap};
 
 /// Iterations of OpenCV's `undistortPoints` (its default `TermCriteria(MAX_ITER, 5, 0.01)`).
 pub const OPENCV_UNDISTORT_ITERS: usize = 5;
@@ -93,16 +93,9 @@ impl RadTan {
     }
 }
 
-/// The pinhole camera a `width x height` image of `cam` is undistorted to: OpenCV's
-/// `getOptimalNewCameraMatrix(alpha = 1, centerPrincipalPoint = true)` (module docs of
-/// [`super`]), then checked to be invertible over the output image: the Jacobian of the
-/// distortion must be positive at every output pixel whose source lies inside the image
-/// (otherwise the lens model folds over and one source pixel would show twice).
-pub fn pinhole_for_radtan(
-    cam: &RadTan,
-    width: usize,
-    height: usize,
-) -> Result<Intrinsics, UndistortError> {
+/// OpenCV's `getOptimalNewCameraMatrix(alpha = 1, centerPrincipalPoint = true)` of `cam` for
+/// a `width x height` image (module docs of [`super`]), not yet checked to be invertible.
+fn new_camera(cam: &RadTan, width: usize, height: usize) -> Result<Intrinsics, UndistortError> {
     cam.validate()?;
     if width < 2 || height < 2 {
         return Err(UndistortError::BadCamera(format!("image {width}x{height} too small")));
@@ -144,35 +137,51 @@ pub fn pinhole_for_radtan(
     }
     let k = Intrinsics::new(cam.fx * s, cam.fy * s, ncx, ncy)
         .map_err(|e| UndistortError::BadCamera(e.to_string()))?;
-    check_invertible(cam, &k, width, height)?;
     Ok(k)
 }
 
-/// Errors when the distortion folds over anywhere in the output image of `k` whose source is
-/// inside the `width x height` image.
-fn check_invertible(
+/// The pinhole camera a `width x height` image of `cam` is undistorted to: OpenCV's
+/// `getOptimalNewCameraMatrix(alpha = 1, centerPrincipalPoint = true)` (module docs of
+/// [`super`]), then checked to be invertible over the output image: the Jacobian of the
+/// distortion must be positive at every output pixel whose source lies inside the image
+/// (otherwise the lens model folds over and one source pixel would show twice).
+pub fn pinhole_for_radtan(
     cam: &RadTan,
-    k: &Intrinsics,
     width: usize,
     height: usize,
-) -> Result<(), UndistortError> {
+) -> Result<Intrinsics, UndistortError> {
+    pinhole_and_map_for_radtan(cam, width, height).map(|(k, _)| k)
+}
+
+/// [`pinhole_for_radtan`] and the [`UndistortMap`] of that camera, in one pass over the
+/// pixels (the invertibility check and the map share each pixel's projection).
+pub fn pinhole_and_map_for_radtan(
+    cam: &RadTan,
+    width: usize,
+    height: usize,
+) -> Result<(Intrinsics, UndistortMap), UndistortError> {
+    let k = new_camera(cam, width, height)?;
     let (wm, hm) = ((width as f64) - 1.0, (height as f64) - 1.0);
-    for v in 0..height {
-        for u in 0..width {
-            let (a, b) = ((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy);
-            let (sx, sy) = cam.project_normalized(a, b);
-            let inside = (0.0..=wm).contains(&sx) && (0.0..=hm).contains(&sy);
+    let (mut pixel, mut fold) = (0usize, None);
+    let map = UndistortMap::from_normalized(&k, width, height, SourceRegion::Closed, |a, b| {
+        let (sx, sy) = cam.project_normalized(a, b);
+        if fold.is_none() && (0.0..=wm).contains(&sx) && (0.0..=hm).contains(&sy) {
             let det = cam.jacobian_det(a, b);
-            if inside && (det.is_nan() || det <= 0.0) {
-                return Err(UndistortError::BadCamera(format!(
-                    "OPENCV distortion {:?} is not invertible: it folds over at output pixel \
-                     ({u}, {v}) (Jacobian determinant {det:.3e})",
-                    cam.k
-                )));
+            if det.is_nan() || det <= 0.0 {
+                fold = Some((pixel % width, pixel / width, det));
             }
         }
+        pixel += 1;
+        (sx, sy)
+    });
+    if let Some((u, v, det)) = fold {
+        return Err(UndistortError::BadCamera(format!(
+            "OPENCV distortion {:?} is not invertible: it folds over at output pixel \
+             ({u}, {v}) (Jacobian determinant {det:.3e})",
+            cam.k
+        )));
     }
-    Ok(())
+    Ok((k, map))
 }
 
 #[cfg(test)]

@@ -41,7 +41,7 @@ use crate::formats::colmap::{Camera, CameraModel, Image};
 use crate::formats::depth_bin::{read_depth_bin, DEPTH_HEIGHT, DEPTH_WIDTH};
 use crate::formats::png16::read_png16;
 use crate::limits::Limits;
-use crate::undistort::{pinhole_for_radtan, RadTan, UndistortMap};
+use crate::undistort::{pinhole_and_map_for_radtan, RadTan, UndistortMap};
 
 /// The `depth.bin` frames of a scene (or why they cannot be read).
 pub(crate) type BinFrames = Result<BTreeMap<usize, Vec<f32>>, Fault>;
@@ -97,14 +97,14 @@ fn camera_plan(cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<Camera
             limits
                 .array_bytes(&[cam.width, cam.height], 16)
                 .map_err(|e| Fault::new(cams_file, "invalid_distortion", e))?;
-            let k = pinhole_for_radtan(&lens, w, h).map_err(|e| {
+            let (k, map) = pinhole_and_map_for_radtan(&lens, w, h).map_err(|e| {
                 Fault::new(
                     cams_file,
                     "invalid_distortion",
                     format!("{}: camera {}: {e}", cams_file.display(), cam.id),
                 )
             })?;
-            Ok((k, Some(UndistortMap::new(&lens, &k, w, h))))
+            Ok((k, Some(map)))
         }
         _ => {
             let k = pinhole_intrinsics(cam.model.name(), &cam.params)
