@@ -197,7 +197,9 @@ pub fn surface_zbuffer(
 /// cover no pixel centre), which leaves the result unchanged.
 pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> Vec<f32> {
     let (w, h) = (proj.width, proj.height);
-    let mut zbuf = vec![f32::INFINITY; w * h];
+    // The largest 1/z per pixel (0 = none): `(1 / q) as f32` is non-increasing in `q`, so the
+    // nearest z is the reciprocal of the largest 1/z and no fragment divides.
+    let mut inv_buf = vec![0.0f64; w * h];
     let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
     for g in &lidar.grids {
         // Per cell: the outcode of its point, OUT_BEHIND without one.
@@ -232,20 +234,20 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
                     }
                     let get = |v: (u32, f32)| proj.uvz.get(v.0 as usize).copied().flatten();
                     if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
-                        raster(&mut zbuf, w, h, [pa, pb, pc], max_extent);
+                        raster(&mut inv_buf, w, h, [pa, pb, pc], max_extent);
                     }
                 }
             }
         }
     }
-    zbuf
+    inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { f32::INFINITY }).collect()
 }
 
-/// Min-z rasterisation of one screen-space triangle (1/z interpolated linearly, with the
-/// reciprocals of the area and of the three z taken once per triangle, so no pixel divides
-/// but for the final `1 / (1/z)`). A pixel is covered when all three barycentric coordinates
-/// are `>= 0`, tested by the signs of the edge functions and the area.
-fn raster(zbuf: &mut [f32], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f64) {
+/// Rasterises one screen-space triangle into a buffer of the largest `1/z` per pixel (1/z
+/// interpolated linearly, with the reciprocals of the area and of the three z taken once per
+/// triangle). A pixel is covered when all three barycentric coordinates `edge / area` are
+/// `>= 0`, tested by the signs of the edge functions and the area (branch-free).
+fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f64) {
     let umin = t[0][0].min(t[1][0]).min(t[2][0]);
     let umax = t[0][0].max(t[1][0]).max(t[2][0]);
     let vmin = t[0][1].min(t[1][1]).min(t[2][1]);
@@ -263,31 +265,25 @@ fn raster(zbuf: &mut [f32], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f6
     if area.abs() < 1e-12 {
         return;
     }
-    let positive = area > 0.0;
+    // `e * sign >= 0` for the three edges: `e / area` is not negative.
+    let sign = if area > 0.0 { 1.0 } else { -1.0 };
     let inv_area = 1.0 / area;
     let iz = [1.0 / t[0][2], 1.0 / t[1][2], 1.0 / t[2][2]];
+    let (xa, xb) = (x0 as usize, x1 as usize);
     for y in y0 as usize..=y1 as usize {
         let py = y as f64;
-        let Some(row) = zbuf.get_mut(y * w..(y + 1) * w) else { return };
-        for x in x0 as usize..=x1 as usize {
-            let px = x as f64;
+        let Some(row) = inv_buf.get_mut(y * w + xa..=y * w + xb) else { return };
+        let mut px = x0;
+        for slot in row {
             let edge = |a: [f64; 3], b: [f64; 3]| {
                 (b[0] - a[0]) * (py - a[1]) - (px - a[0]) * (b[1] - a[1])
             };
             let e = [edge(t[1], t[2]), edge(t[2], t[0]), edge(t[0], t[1])];
-            // A barycentric coordinate `e / area` is negative when `e` is non-zero with the
-            // opposite sign of `area`.
-            let outside = |e: f64| if positive { e < 0.0 } else { e > 0.0 };
-            if outside(e[0]) || outside(e[1]) || outside(e[2]) {
-                continue;
-            }
+            let covered = (e[0] * sign >= 0.0) & (e[1] * sign >= 0.0) & (e[2] * sign >= 0.0);
             let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
-            let z = (1.0 / inv) as f32;
-            if let Some(cell) = row.get_mut(x) {
-                if z < *cell {
-                    *cell = z;
-                }
-            }
+            // NaN and uncovered pixels leave the slot as it is.
+            *slot = slot.max(if covered { inv } else { 0.0 });
+            px += 1.0;
         }
     }
 }

@@ -34,6 +34,9 @@ pub struct LidarPoints {
     pub grids: Vec<RangeGrid>,
 }
 
+/// A pose-image value's bits and its rotation and translation (`None`: unusable values).
+type PoseCacheEntry = ([u32; 6], Option<(Matrix3<f64>, Vector3<f64>)>);
+
 /// Which point each range-image cell produced.
 #[derive(Debug, Clone, Default)]
 pub struct RangeGrid {
@@ -184,6 +187,14 @@ pub fn frame_points(
         limits.check_items("lidar points", out.points.len() as u64 + (h * w) as u64)?;
         out.points.reserve(h * w / 2);
         let mut grid = RangeGrid { height: h, width: w, cells: vec![None; h * w] };
+        let split = |m: Matrix4<f64>| -> (Matrix3<f64>, Vector3<f64>) {
+            (m.fixed_view::<3, 3>(0, 0).into(), m.fixed_view::<3, 1>(0, 3).into())
+        };
+        let frame_rt = frame_pose.map(split);
+        // The pose of the last cell seen in each column, keyed by its six values' bits: the
+        // lasers fire a column at once, so a column's cells share one pose and its sines and
+        // cosines are computed once (the same values, so the same points).
+        let mut col_pose: Vec<Option<PoseCacheEntry>> = vec![None; w];
         for (i, inc) in incl.iter().enumerate() {
             let (si, ci) = inc.sin_cos();
             for j in 0..w {
@@ -194,16 +205,26 @@ pub fn frame_points(
                 }
                 let p_s = Vector3::new(cos_az[j] * ci * r, sin_az[j] * ci * r, si * r);
                 let p_v = er * p_s + et;
-                let pose = match (&pose_image, &frame_pose) {
-                    (Some(pv), _) => match pose_from_rpy_xyz(&pv[cell * 6..cell * 6 + 6]) {
-                        Some(m) => m,
-                        None => continue,
-                    },
-                    (None, Some(fp)) => *fp,
-                    (None, None) => continue,
+                let pose = match (&pose_image, frame_rt) {
+                    (Some(pv), _) => {
+                        let Some(vals) = pv.get(cell * 6..cell * 6 + 6) else { continue };
+                        let mut key = [0u32; 6];
+                        for (k, v) in key.iter_mut().zip(vals) {
+                            *k = v.to_bits();
+                        }
+                        match col_pose.get_mut(j) {
+                            Some(Some((k, rt))) if *k == key => *rt,
+                            Some(slot) => {
+                                let rt = pose_from_rpy_xyz(vals).map(split);
+                                *slot = Some((key, rt));
+                                rt
+                            }
+                            None => None,
+                        }
+                    }
+                    (None, rt) => rt,
                 };
-                let pr: Matrix3<f64> = pose.fixed_view::<3, 3>(0, 0).into();
-                let pt: Vector3<f64> = pose.fixed_view::<3, 1>(0, 3).into();
+                let Some((pr, pt)) = pose else { continue };
                 let idx = u32::try_from(out.points.len())
                     .map_err(|_| ErrorKind::Invalid("more than 2^32 lidar points".into()))?;
                 grid.cells[cell] = Some((idx, r as f32));
