@@ -10,7 +10,7 @@
 use std::borrow::Cow;
 
 use crate::error::{Result, ShardError};
-use crate::record::{encode, Encoded, OwnedRecord};
+use crate::record::{encode, encode_fields, Encoded, OwnedRecord, RecordBuilder};
 use crate::schema::{Limits, Schema};
 
 /// xxh3 of a schema's canonical JSON: identifies the schema an [`EncodedRecord`] was made for.
@@ -58,35 +58,57 @@ impl RecordEncoder {
         let (dir, len, compressed) = {
             let enc = encode(&self.schema, &rec, &self.limits)?;
             let (dir, payloads, len) = enc.into_parts();
-            let compressed: Vec<Option<Vec<u8>>> = payloads
-                .into_iter()
-                .map(|p| match p {
-                    Cow::Owned(mut v) => {
-                        // zstd's output buffer has the compress bound's capacity; an
-                        // encoded record may wait in a queue, so keep only its bytes.
-                        v.shrink_to_fit();
-                        Some(v)
-                    }
-                    Cow::Borrowed(_) => None,
-                })
-                .collect();
-            (dir, len, compressed)
+            (dir, len, owned_compressed(payloads))
         };
         let payloads = compressed
             .into_iter()
             .zip(rec.fields)
             .map(|(c, f)| Cow::Owned(c.unwrap_or(f.raw)))
             .collect();
-        let enc = Encoded::from_parts(dir, payloads, len);
-        let xxh3 = enc.xxh3();
-        Ok(EncodedRecord {
-            key: rec.key,
-            enc,
-            xxh3,
-            fingerprint: self.fingerprint,
-            limits: self.limits,
-        })
+        Ok(self.finish(rec.key, Encoded::from_parts(dir, payloads, len)))
     }
+
+    /// Check and encode the record of `builder` (built for this encoder's schema) without
+    /// building an [`OwnedRecord`]: values set with [`RecordBuilder::raw_ref`] are read in
+    /// place (a compressed field's value is never copied), owned values are moved. The same
+    /// bytes as [`RecordEncoder::encode`] of `builder.build()`.
+    pub fn encode_builder(&self, builder: RecordBuilder<'_, '_>) -> Result<EncodedRecord> {
+        let (key, values) = builder.into_values()?;
+        let (dir, len, compressed) = {
+            let refs: Vec<(&[u32], &[u8])> =
+                values.iter().map(|(shape, raw)| (shape.as_slice(), raw.as_ref())).collect();
+            let enc = encode_fields(&self.schema, &key, &refs, &self.limits)?;
+            let (dir, payloads, len) = enc.into_parts();
+            (dir, len, owned_compressed(payloads))
+        };
+        let payloads = compressed
+            .into_iter()
+            .zip(values)
+            .map(|(c, (_, raw))| Cow::Owned(c.unwrap_or_else(|| raw.into_owned())))
+            .collect();
+        Ok(self.finish(key, Encoded::from_parts(dir, payloads, len)))
+    }
+
+    fn finish(&self, key: String, enc: Encoded<'static>) -> EncodedRecord {
+        let xxh3 = enc.xxh3();
+        EncodedRecord { key, enc, xxh3, fingerprint: self.fingerprint, limits: self.limits }
+    }
+}
+
+/// The compressed payloads (owned by the encoding), each shrunk to its bytes (zstd's output
+/// buffer has the compress bound's capacity; an encoded record may wait in a queue); `None`
+/// for the uncompressed ones (borrowed from the record).
+fn owned_compressed(payloads: Vec<Cow<'_, [u8]>>) -> Vec<Option<Vec<u8>>> {
+    payloads
+        .into_iter()
+        .map(|p| match p {
+            Cow::Owned(mut v) => {
+                v.shrink_to_fit();
+                Some(v)
+            }
+            Cow::Borrowed(_) => None,
+        })
+        .collect()
 }
 
 /// A record in its stored form (directory, payloads, padding) with its xxh3, ready for
@@ -151,5 +173,39 @@ impl EncodedRecord {
             return Err(ShardError::Malformed { path: dir.to_path_buf(), detail });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::{demo_record, demo_schema};
+
+    #[test]
+    fn encoding_from_a_builder_with_borrowed_values_gives_the_same_record() {
+        let schema = demo_schema();
+        let enc = RecordEncoder::new(&schema, Limits::default()).unwrap();
+        for i in 0..20 {
+            let rec = demo_record(&schema, i, 100 + i as usize * 37).unwrap();
+            let want = enc.encode(rec.clone()).unwrap();
+            // Every field borrowed, then every field owned.
+            let mut b = RecordBuilder::new(&schema, rec.key.clone());
+            for (spec, f) in schema.fields.iter().zip(&rec.fields) {
+                b.raw_ref(&spec.name, &f.shape, &f.raw).unwrap();
+            }
+            assert_eq!(enc.encode_builder(b).unwrap(), want, "record {i}, borrowed");
+            let mut b = RecordBuilder::new(&schema, rec.key.clone());
+            for (spec, f) in schema.fields.iter().zip(&rec.fields) {
+                b.raw(&spec.name, &f.shape, f.raw.clone()).unwrap();
+            }
+            assert_eq!(enc.encode_builder(b).unwrap().to_bytes(), want.to_bytes());
+        }
+        // Checks still apply: a missing field, a value of the wrong size.
+        let rec = demo_record(&schema, 3, 10).unwrap();
+        let mut b = RecordBuilder::new(&schema, rec.key.clone());
+        b.raw_ref("rgb", &[], &rec.fields[0].raw).unwrap();
+        assert!(enc.encode_builder(b).is_err());
+        let mut b = RecordBuilder::new(&schema, "k");
+        assert!(b.raw_ref("depth", &[2, 2], &[0u8; 15]).is_err());
     }
 }

@@ -1,6 +1,7 @@
 //! Record values and their byte encoding (docs/FORMAT.md section 5): [`Element`] types,
 //! [`OwnedRecord`], the [`RecordBuilder`], and the encoder/decoder of the record directory.
 
+use std::borrow::Cow;
 use std::path::PathBuf;
 
 use crate::error::{Result, ShardError};
@@ -75,12 +76,18 @@ pub struct OwnedRecord {
     pub fields: Vec<FieldValue>,
 }
 
-/// Builds an [`OwnedRecord`] field by field with type and shape checks.
+/// A value set in a [`RecordBuilder`]: dimensions and raw bytes (owned or borrowed).
+pub(crate) type BuilderValue<'a> = (Vec<u32>, Cow<'a, [u8]>);
+
+/// Builds an [`OwnedRecord`] field by field with type and shape checks. Values are owned,
+/// or borrowed for `'a` ([`RecordBuilder::raw_ref`]) when the record is encoded straight
+/// from the builder ([`crate::RecordEncoder::encode_builder`]), so that a large value that
+/// is compressed is never copied.
 #[derive(Debug)]
-pub struct RecordBuilder<'s> {
+pub struct RecordBuilder<'s, 'a> {
     schema: &'s Schema,
     key: String,
-    fields: Vec<Option<FieldValue>>,
+    fields: Vec<Option<BuilderValue<'a>>>,
 }
 
 fn builder_err(key: &str, field: &str, detail: String) -> ShardError {
@@ -116,7 +123,7 @@ pub(crate) fn check_value(spec: &FieldSpec, shape: &[u32], raw_len: u64) -> Resu
     Ok(())
 }
 
-impl<'s> RecordBuilder<'s> {
+impl<'s, 'a> RecordBuilder<'s, 'a> {
     /// Start a record with the given key.
     pub fn new(schema: &'s Schema, key: impl Into<String>) -> Self {
         RecordBuilder { schema, key: key.into(), fields: vec![None; schema.fields.len()] }
@@ -124,13 +131,24 @@ impl<'s> RecordBuilder<'s> {
 
     /// Set a field from its raw little-endian bytes and shape.
     pub fn raw(&mut self, name: &str, shape: &[u32], raw: Vec<u8>) -> Result<&mut Self> {
+        self.set(name, shape, Cow::Owned(raw))
+    }
+
+    /// Set a field from borrowed raw little-endian bytes and shape (copied by
+    /// [`RecordBuilder::build`]; [`crate::RecordEncoder::encode_builder`] reads them in
+    /// place and copies them only into an uncompressed payload).
+    pub fn raw_ref(&mut self, name: &str, shape: &[u32], raw: &'a [u8]) -> Result<&mut Self> {
+        self.set(name, shape, Cow::Borrowed(raw))
+    }
+
+    fn set(&mut self, name: &str, shape: &[u32], raw: Cow<'a, [u8]>) -> Result<&mut Self> {
         let i = self.schema.field_index(name)?;
         let spec = &self.schema.fields[i];
         check_value(spec, shape, raw.len() as u64).map_err(|d| builder_err(&self.key, name, d))?;
         if spec.dtype == DType::Utf8 && std::str::from_utf8(&raw).is_err() {
             return Err(builder_err(&self.key, name, "not valid UTF-8".into()));
         }
-        self.fields[i] = Some(FieldValue { shape: shape.to_vec(), raw });
+        self.fields[i] = Some((shape.to_vec(), raw));
         Ok(self)
     }
 
@@ -174,11 +192,21 @@ impl<'s> RecordBuilder<'s> {
 
     /// Finish; every field must have been set.
     pub fn build(self) -> Result<OwnedRecord> {
+        let (key, values) = self.into_values()?;
+        let fields = values
+            .into_iter()
+            .map(|(shape, raw)| FieldValue { shape, raw: raw.into_owned() })
+            .collect();
+        Ok(OwnedRecord { key, fields })
+    }
+
+    /// The key and every field's (shape, value) in schema order; every field must be set.
+    pub(crate) fn into_values(self) -> Result<(String, Vec<BuilderValue<'a>>)> {
         let mut fields = Vec::with_capacity(self.fields.len());
         for (spec, f) in self.schema.fields.iter().zip(self.fields) {
             fields.push(f.ok_or_else(|| builder_err(&self.key, &spec.name, "not set".into()))?);
         }
-        Ok(OwnedRecord { key: self.key, fields })
+        Ok((self.key, fields))
     }
 }
 
@@ -231,35 +259,47 @@ pub(crate) fn encode<'r>(
     rec: &'r OwnedRecord,
     limits: &Limits,
 ) -> Result<Encoded<'r>> {
-    use std::borrow::Cow;
-    let err = |field: &str, d: String| builder_err(&rec.key, field, d);
-    if rec.key.is_empty() || rec.key.len() > crate::schema::MAX_KEY_BYTES {
-        return Err(err("<key>", format!("key length {} not in 1..=4096", rec.key.len())));
+    let fields: Vec<(&[u32], &[u8])> =
+        rec.fields.iter().map(|f| (f.shape.as_slice(), f.raw.as_slice())).collect();
+    encode_fields(schema, &rec.key, &fields, limits)
+}
+
+/// Encode the record `key` with field values `(shape, raw bytes)` in schema order per
+/// `schema` after checking them; uncompressed payloads borrow the values.
+pub(crate) fn encode_fields<'r>(
+    schema: &Schema,
+    key: &str,
+    fields: &[(&'r [u32], &'r [u8])],
+    limits: &Limits,
+) -> Result<Encoded<'r>> {
+    let err = |field: &str, d: String| builder_err(key, field, d);
+    if key.is_empty() || key.len() > crate::schema::MAX_KEY_BYTES {
+        return Err(err("<key>", format!("key length {} not in 1..=4096", key.len())));
     }
-    if rec.fields.len() != schema.fields.len() {
-        let d = format!("{} values for {} fields", rec.fields.len(), schema.fields.len());
+    if fields.len() != schema.fields.len() {
+        let d = format!("{} values for {} fields", fields.len(), schema.fields.len());
         return Err(err("<record>", d));
     }
-    let mut payloads = Vec::with_capacity(rec.fields.len());
+    let mut payloads = Vec::with_capacity(fields.len());
     let mut dir = Vec::with_capacity(schema.directory_len() as usize);
-    for (spec, v) in schema.fields.iter().zip(&rec.fields) {
-        check_value(spec, &v.shape, v.raw.len() as u64).map_err(|d| err(&spec.name, d))?;
-        if v.raw.len() as u64 > limits.max_field_bytes {
-            return Err(err(&spec.name, format!("{} bytes exceed the field limit", v.raw.len())));
+    for (spec, &(shape, raw)) in schema.fields.iter().zip(fields) {
+        check_value(spec, shape, raw.len() as u64).map_err(|d| err(&spec.name, d))?;
+        if raw.len() as u64 > limits.max_field_bytes {
+            return Err(err(&spec.name, format!("{} bytes exceed the field limit", raw.len())));
         }
-        if spec.dtype == DType::Utf8 && std::str::from_utf8(&v.raw).is_err() {
+        if spec.dtype == DType::Utf8 && std::str::from_utf8(raw).is_err() {
             return Err(err(&spec.name, "not valid UTF-8".into()));
         }
         let stored: Cow<'r, [u8]> = match spec.compression {
-            Compression::None => Cow::Borrowed(&v.raw),
+            Compression::None => Cow::Borrowed(raw),
             Compression::Zstd(level) => Cow::Owned(
-                zstd::bulk::compress(&v.raw, level)
+                zstd::bulk::compress(raw, level)
                     .map_err(|e| err(&spec.name, format!("zstd: {e}")))?,
             ),
         };
         dir.extend_from_slice(&(stored.len() as u64).to_le_bytes());
-        dir.extend_from_slice(&(v.raw.len() as u64).to_le_bytes());
-        for d in &v.shape {
+        dir.extend_from_slice(&(raw.len() as u64).to_le_bytes());
+        for d in shape {
             dir.extend_from_slice(&d.to_le_bytes());
         }
         payloads.push(stored);
