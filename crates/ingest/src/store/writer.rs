@@ -1,9 +1,11 @@
 //! Writing a view store: [`encode_view`] turns a [`RawView`] into an encoded record (pure,
 //! run in parallel by the ingest driver's worker threads; this is where the depth map is
-//! zstd-compressed and the record hashed, so only compressed records are in flight), and [`ViewStoreWriter`] appends records in store order
+//! zstd-compressed, straight from the depth values, and the record hashed, so only compressed
+//! records are in flight), and [`ViewStoreWriter`] appends records in store order
 //! to a [`ShardSetWriter`], keeps the scene index, resumes after a crash and writes
 //! `store.json` followed by the shard set's `manifest.json` (the commit point).
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use geloc_shard::{
@@ -90,22 +92,31 @@ fn cached_view_encoder() -> Result<&'static RecordEncoder, EncodeError> {
         .map_err(|e| enc_err("record", format!("view schema: {e}")))
 }
 
-/// The little-endian bytes of a depth map (the `depth` field's raw payload, as
-/// `RecordBuilder::array` would encode it) in one pass that also checks every value is
-/// finite and >= 0; on failure, the first offending value. Written so that the compiler
-/// vectorises both the check and the copy (the store writer's hot loop for large maps).
-fn depth_le_bytes(data: &[f32]) -> Result<Vec<u8>, f32> {
-    let mut out = vec![0u8; data.len() * 4];
-    let mut ok = true;
-    for (o, v) in out.chunks_exact_mut(4).zip(data) {
-        // NaN fails both comparisons; +inf fails the second.
-        ok &= (*v >= 0.0) & (*v < f32::INFINITY);
-        o.copy_from_slice(&v.to_le_bytes());
+/// Checks that every depth value is finite and >= 0; on failure, the first offending value.
+/// Read-only and vectorised (the store writer's hot loop for large maps).
+fn check_depth(data: &[f32]) -> Result<(), f32> {
+    // On the bits: +0 and positive finite values are below +inf's pattern; -0 is allowed
+    // (it is >= 0); every other pattern (NaN, infinities, negatives) is not.
+    let mut bad = 0u32;
+    for v in data {
+        let b = v.to_bits();
+        bad |= u32::from(!((b < 0x7f80_0000) | (b == 0x8000_0000)));
     }
-    if ok {
-        Ok(out)
+    if bad == 0 {
+        Ok(())
     } else {
         Err(data.iter().copied().find(|v| !v.is_finite() || *v < 0.0).unwrap_or(f32::NAN))
+    }
+}
+
+/// The little-endian bytes of a depth map (the `depth` field's raw payload, as
+/// `RecordBuilder::array` would encode it): the values themselves on little-endian targets
+/// (no copy), else converted.
+fn depth_le_bytes(data: &[f32]) -> Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        Cow::Borrowed(bytemuck::cast_slice(data))
+    } else {
+        Cow::Owned(data.iter().flat_map(|v| v.to_le_bytes()).collect())
     }
 }
 
@@ -137,11 +148,11 @@ pub fn encode_view(
             let img = decode_rgb8(&view.rgb.bytes, RgbEncoding::Png, max)
                 .map_err(|d| enc_err("bad_image", d))?;
             let jpg = encode_jpeg(&img, quality).map_err(|d| enc_err("jpeg_encode", d))?;
-            (jpg, RgbEncoding::Jpeg, format!("jpeg_q{quality}_from_png"))
+            (Cow::Owned(jpg), RgbEncoding::Jpeg, format!("jpeg_q{quality}_from_png"))
         }
-        _ => (view.rgb.bytes.clone(), source_enc, "source".to_owned()),
+        _ => (Cow::Borrowed(view.rgb.bytes.as_slice()), source_enc, "source".to_owned()),
     };
-    let (dshape, dbytes): ([u32; 2], Vec<u8>) = match &view.depth {
+    let (dshape, dbytes): ([u32; 2], Cow<'_, [u8]>) = match &view.depth {
         Some(d) => {
             if (d.width(), d.height()) != (view.width as usize, view.height as usize) {
                 let m = format!(
@@ -159,16 +170,16 @@ pub fn encode_view(
                     "depth given with source none".into(),
                 ));
             }
-            let bytes = depth_le_bytes(d.data())
+            check_depth(d.data())
                 .map_err(|bad| enc_err("invalid_depth", format!("depth value {bad}")))?;
-            ([view.height, view.width], bytes)
+            ([view.height, view.width], depth_le_bytes(d.data()))
         }
         None => {
             if view.depth_source != DepthSource::None {
                 let m = format!("no depth but source {:?}", view.depth_source);
                 return Err(enc_err("depth_source_mismatch", m));
             }
-            ([0, 0], Vec::new())
+            ([0, 0], Cow::Borrowed(&[][..]))
         }
     };
     let k = view.intrinsics;
@@ -188,14 +199,17 @@ pub fn encode_view(
     let schema = encoder.schema();
     let built = (|| {
         let mut b = RecordBuilder::new(schema, key.clone());
+        match rgb {
+            Cow::Owned(v) => b.raw("rgb", &[], v)?,
+            Cow::Borrowed(v) => b.raw_ref("rgb", &[], v)?,
+        };
         b.utf8("dataset", view.dataset)?
             .utf8("scene", &view.scene)?
             .utf8("frame_id", &view.frame_id)?
-            .raw("rgb", &[], rgb)?
             .utf8("rgb_encoding", enc.name())?
             .array("width", &[], &[view.width])?
             .array("height", &[], &[view.height])?
-            .raw("depth", &dshape, dbytes)?
+            .raw_ref("depth", &dshape, &dbytes)?
             .array("intrinsics", &[4], &[k.fx, k.fy, k.cx, k.cy])?
             .array("world_from_cam", &[16], &pose)?
             .array("metric", &[], &[u8::from(view.metric)])?
@@ -203,10 +217,9 @@ pub fn encode_view(
             .array("depth_source", &[], &[depth_source_code(view.depth_source)])?
             .utf8("source", &relative_source(&view.source, root))?
             .utf8("preprocessing", &pre)?;
-        b.build()
+        encoder.encode_builder(b)
     })();
-    let record =
-        built.and_then(|r| encoder.encode(r)).map_err(|e| enc_err("record", e.to_string()))?;
+    let record = built.map_err(|e| enc_err("record", e.to_string()))?;
     Ok(EncodedView {
         dataset: view.dataset.to_owned(),
         scene: view.scene.clone(),
@@ -412,7 +425,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn depth_bytes_match_the_typed_encoding_and_name_the_first_bad_value() {
+    fn depth_bytes_match_the_typed_encoding_and_the_check_names_the_first_bad_value() {
         // Odd length (a vector remainder), signed zero, subnormal, large values.
         let d: Vec<f32> = (0..1037)
             .map(|i| match i % 5 {
@@ -425,13 +438,14 @@ mod tests {
             .collect();
         let mut typed = Vec::new();
         <f32 as geloc_shard::Element>::extend_le(&d, &mut typed);
-        assert_eq!(depth_le_bytes(&d).unwrap(), typed);
-        assert_eq!(depth_le_bytes(&[]).unwrap(), Vec::<u8>::new());
+        assert_eq!(check_depth(&d), Ok(()));
+        assert_eq!(&depth_le_bytes(&d)[..], &typed[..]);
+        assert!(depth_le_bytes(&[]).is_empty() && check_depth(&[]).is_ok());
         for (bad, at) in [(f32::NAN, 3), (-1.5, 1000), (f32::INFINITY, 0), (f32::NEG_INFINITY, 7)] {
             let mut v = d.clone();
             v[at] = bad;
             v[1030] = -7.0; // a later bad value must not be the one reported
-            let got = depth_le_bytes(&v).unwrap_err();
+            let got = check_depth(&v).unwrap_err();
             assert!(got.to_bits() == bad.to_bits() || (bad.is_nan() && got.is_nan()), "{got}");
         }
     }
