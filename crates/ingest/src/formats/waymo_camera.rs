@@ -4,14 +4,17 @@
 //! Undistortion: Waymo images are distorted with the OpenCV model `[k1, k2, p1, p2, k3]` of
 //! `CameraCalibration.intrinsic`. The undistorted image has the same size and the same
 //! `fx, fy, cx, cy` (pixel-centre convention); output pixel `(u, v)` samples the source at
-//! `K · distort(K⁻¹ (u, v, 1))` bilinearly (the forward model, so no iteration is needed);
-//! pixels whose source falls outside the image are black. Projection: a point is kept when
+//! `K · distort(K⁻¹ (u, v, 1))` bilinearly (the forward model, so no iteration is needed;
+//! fixed point at 1/2048 px through a [`crate::undistort::UndistortMap`] built once per
+//! camera, [`undistort_map`]); pixels whose source falls outside the image are black. Projection: a point is kept when
 //! its camera-frame z exceeds [`MIN_Z`]; pixel `(round(u), round(v))` of the pinhole
 //! projection receives it, and the nearest point wins (a z-buffer, unlike DUSt3R's
 //! last-write-wins). Unfilled pixels stay 0 (invalid). Visibility: the lidar's own surface
 //! (triangles of neighbouring range-image returns) is rasterised into the camera
 //! ([`surface_zbuffer`]) and points clearly behind it are removed ([`remove_hidden`]): the roof
 //! lidar sees surfaces the cameras cannot (parallax), which a per-pixel z-buffer misses.
+//! The points are projected once per camera ([`project_points`]) for both; surface triangles
+//! whose corners all lie beyond one side of the image are culled before set-up.
 
 use geloc_core::convert::waymo::Distortion;
 use geloc_core::{DepthMap, Intrinsics, WorldFromCam};
@@ -81,6 +84,8 @@ pub struct CameraProjection {
     /// Per point: `(fx x / z + cx, fy y / z + cy, z)` in the camera frame; `None` when
     /// `z <= MIN_Z` (or NaN).
     pub uvz: Vec<Option<[f64; 3]>>,
+    /// Per point: `1 / z` (0 where `uvz` is `None`), for the surface's interpolation.
+    pub inv_z: Vec<f64>,
     /// Per point: [`OUT_LEFT`] | [`OUT_RIGHT`] | [`OUT_TOP`] | [`OUT_BOTTOM`] (the pixel-centre
     /// rectangle `[0, W-1] x [0, H-1]`), or [`OUT_BEHIND`] for `None`.
     pub code: Vec<u8>,
@@ -108,12 +113,14 @@ pub fn project_points(
     let cam_from_world = world_from_cam.inverse();
     let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
     let mut uvz = Vec::with_capacity(points.len());
+    let mut inv_z = Vec::with_capacity(points.len());
     let mut code = Vec::with_capacity(points.len());
     for p in points {
         let q = cam_from_world.apply(p);
         if q.z > MIN_Z {
             let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
             uvz.push(Some([u, v, q.z]));
+            inv_z.push(1.0 / q.z);
             code.push(
                 (if u < 0.0 { OUT_LEFT } else { 0 })
                     | (if u > wm { OUT_RIGHT } else { 0 })
@@ -122,10 +129,11 @@ pub fn project_points(
             );
         } else {
             uvz.push(None);
+            inv_z.push(0.0);
             code.push(OUT_BEHIND);
         }
     }
-    CameraProjection { width: w, height: h, uvz, code }
+    CameraProjection { width: w, height: h, uvz, inv_z, code }
 }
 
 /// Sparse z-depth of `points` (world frame) seen by a pinhole camera of size `w x h`;
@@ -232,7 +240,12 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
                     if hi > lo * SURFACE_RANGE_RATIO {
                         continue;
                     }
-                    let get = |v: (u32, f32)| proj.uvz.get(v.0 as usize).copied().flatten();
+                    // (u, v, 1/z) of a corner.
+                    let get = |v: (u32, f32)| {
+                        let i = v.0 as usize;
+                        let [u, v, _] = proj.uvz.get(i).copied().flatten()?;
+                        Some([u, v, *proj.inv_z.get(i)?])
+                    };
                     if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
                         raster(&mut inv_buf, w, h, [pa, pb, pc], max_extent);
                     }
@@ -243,9 +256,8 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
     inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { f32::INFINITY }).collect()
 }
 
-/// Rasterises one screen-space triangle into a buffer of the largest `1/z` per pixel (1/z
-/// interpolated linearly, with the reciprocals of the area and of the three z taken once per
-/// triangle). A pixel is covered when all three barycentric coordinates `edge / area` are
+/// Rasterises one screen-space triangle `(u, v, 1/z)` into a buffer of the largest `1/z` per
+/// pixel (1/z interpolated linearly, with the reciprocal of the area taken once per triangle). A pixel is covered when all three barycentric coordinates `edge / area` are
 /// `>= 0`, tested by the signs of the edge functions and the area (branch-free).
 fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent: f64) {
     let umin = t[0][0].min(t[1][0]).min(t[2][0]);
@@ -255,8 +267,8 @@ fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent:
     if umax - umin > max_extent || vmax - vmin > max_extent {
         return;
     }
-    let (x0, x1) = (umin.ceil().max(0.0), umax.floor().min(w as f64 - 1.0));
-    let (y0, y1) = (vmin.ceil().max(0.0), vmax.floor().min(h as f64 - 1.0));
+    let (x0, x1) = (ceil(umin).max(0.0), floor(umax).min(w as f64 - 1.0));
+    let (y0, y1) = (ceil(vmin).max(0.0), floor(vmax).min(h as f64 - 1.0));
     if x0 > x1 || y0 > y1 {
         return;
     }
@@ -268,7 +280,7 @@ fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent:
     // `e * sign >= 0` for the three edges: `e / area` is not negative.
     let sign = if area > 0.0 { 1.0 } else { -1.0 };
     let inv_area = 1.0 / area;
-    let iz = [1.0 / t[0][2], 1.0 / t[1][2], 1.0 / t[2][2]];
+    let iz = [t[0][2], t[1][2], t[2][2]];
     let (xa, xb) = (x0 as usize, x1 as usize);
     for y in y0 as usize..=y1 as usize {
         let py = y as f64;
@@ -285,6 +297,30 @@ fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent:
             *slot = slot.max(if covered { inv } else { 0.0 });
             px += 1.0;
         }
+    }
+}
+
+/// `x.ceil()` without the libm call (baseline x86-64 has no rounding instruction): exact for
+/// `|x| < 2^63`; beyond (and for NaN) it differs only where the bounding box above rejects the
+/// triangle either way.
+#[inline(always)]
+fn ceil(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t < x {
+        t + 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.floor()` as [`ceil`].
+#[inline(always)]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
     }
 }
 

@@ -5,8 +5,8 @@
 //!
 //! Per frame: the COLMAP camera is converted to the pixel-centre convention (cx, cy - 0.5,
 //! `geloc_core::convert::colmap`), the image and mask are undistorted to the pinhole camera of
-//! [`crate::undistort::pinhole_for_fisheye`] (bilinear, f64; mask values below 255 become 0),
-//! the depth is rendered from the mesh into that pinhole camera with
+//! [`crate::undistort::pinhole_for_fisheye`] (bilinear, fixed point at 1/2048 px; mask values
+//! below 255 become 0), the depth is rendered from the mesh into that pinhole camera with
 //! [`crate::raster::render_depth`] (z-buffer, no back-face culling, znear 0.05 m, zfar 20 m,
 //! as DUSt3R's pyrender call with `SKIP_CULL_FACES`), and zeroed where the undistorted mask
 //! is below 255 (DUSt3R: `depth[mask < 255] = 0`). The delivered K is that pinhole camera in
@@ -144,7 +144,7 @@ impl<'a> DslrReader<'a> {
                 format!("mask is {}x{}, image is {w}x{h}", mask.width, mask.height),
             ));
         }
-        // The undistortion map (16 bytes per pixel) is the largest allocation.
+        // The undistortion map (12 bytes per pixel, checked at 16) is the largest allocation.
         limits
             .array_bytes(&[u64::from(w), u64::from(h)], 16)
             .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
@@ -207,7 +207,7 @@ pub(crate) fn decode_rgb(
 ) -> Result<Vec<u8>, ErrorKind> {
     limits.array_bytes(&[u64::from(w), u64::from(h)], 3)?;
     let decoded = image::load_from_memory(&img.bytes).map_err(|e| ErrorKind::decode("image", e))?;
-    let rgb = decoded.to_rgb8();
+    let rgb = decoded.into_rgb8();
     if (rgb.width(), rgb.height()) != (w, h) {
         return Err(ErrorKind::Invalid("decoded size differs from the header".into()));
     }

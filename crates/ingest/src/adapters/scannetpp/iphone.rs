@@ -93,7 +93,7 @@ fn camera_plan(cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<Camera
                 return Ok((k, None));
             }
             let lens = RadTan { fx: *fx, fy: *fy, cx: pp.cx, cy: pp.cy, k: dist };
-            // The map (16 bytes per pixel) is the largest allocation.
+            // The map (12 bytes per pixel, checked at 16) is the largest allocation.
             limits
                 .array_bytes(&[cam.width, cam.height], 16)
                 .map_err(|e| Fault::new(cams_file, "invalid_distortion", e))?;
