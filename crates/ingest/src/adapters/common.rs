@@ -315,10 +315,15 @@ fn zero_unkept(depth: &mut [f32], mask: &[u8], keep: impl Fn(u8) -> bool) {
     let table: [bool; 256] = std::array::from_fn(|i| keep(i as u8));
     let threshold = table.iter().position(|&k| k).unwrap_or(256);
     let bits = |z: f32, k: bool| f32::from_bits(z.to_bits() & 0u32.wrapping_sub(u32::from(k)));
-    if table[threshold..].iter().all(|&k| k) {
-        let t = threshold as u16;
+    if threshold == 256 {
+        // Nothing is kept.
+        for (z, _) in depth.iter_mut().zip(mask) {
+            *z = 0.0;
+        }
+    } else if table[threshold..].iter().all(|&k| k) {
+        let t = threshold as u8;
         for (z, &m) in depth.iter_mut().zip(mask) {
-            *z = bits(*z, u16::from(m) >= t);
+            *z = bits(*z, m >= t);
         }
     } else {
         for (z, &m) in depth.iter_mut().zip(mask) {
