@@ -293,8 +293,7 @@ pub(crate) fn encode_fields<'r>(
         let stored: Cow<'r, [u8]> = match spec.compression {
             Compression::None => Cow::Borrowed(raw),
             Compression::Zstd(level) => Cow::Owned(
-                zstd::bulk::compress(raw, level)
-                    .map_err(|e| err(&spec.name, format!("zstd: {e}")))?,
+                zstd_compress(raw, level).map_err(|e| err(&spec.name, format!("zstd: {e}")))?,
             ),
         };
         dir.extend_from_slice(&(stored.len() as u64).to_le_bytes());
@@ -310,6 +309,23 @@ pub(crate) fn encode_fields<'r>(
         return Err(err("<record>", format!("{len} bytes exceed the record limit")));
     }
     Ok(Encoded { dir, payloads, len })
+}
+
+/// `zstd::bulk::compress(raw, level)`; the frame of an empty value (e.g. the depth of a view
+/// without depth) is made once per level and copied, not compressed again with a new
+/// context of several MB.
+fn zstd_compress(raw: &[u8], level: i32) -> std::io::Result<Vec<u8>> {
+    if !raw.is_empty() {
+        return zstd::bulk::compress(raw, level);
+    }
+    static EMPTY: std::sync::Mutex<Vec<(i32, Vec<u8>)>> = std::sync::Mutex::new(Vec::new());
+    let mut frames = EMPTY.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((_, f)) = frames.iter().find(|(l, _)| *l == level) {
+        return Ok(f.clone());
+    }
+    let f = zstd::bulk::compress(&[], level)?;
+    frames.push((level, f.clone()));
+    Ok(f)
 }
 
 /// Where one field lives inside a record.
@@ -366,4 +382,21 @@ pub(crate) fn parse_record(
         return Err(("<record>".into(), d));
     }
     Ok(locs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_values_get_the_one_shot_frame_of_their_level() {
+        for level in [3, 1, 3, 19, 1] {
+            let want = zstd::bulk::compress(&[], level).unwrap();
+            assert_eq!(zstd_compress(&[], level).unwrap(), want, "level {level}");
+            assert_eq!(
+                zstd_compress(b"ab", level).unwrap(),
+                zstd::bulk::compress(b"ab", level).unwrap()
+            );
+        }
+    }
 }
