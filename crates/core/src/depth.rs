@@ -31,15 +31,19 @@ impl DepthMap {
         mut data: Vec<f32>,
     ) -> Result<(Self, Sanitized), CoreError> {
         check_len(width, height, data.len())?;
+        // Branch-free, with per-block u32 counters, so that the loop vectorises.
         let mut s = Sanitized::default();
-        for v in &mut data {
-            if !v.is_finite() {
-                s.non_finite += 1;
-                *v = 0.0;
-            } else if *v < 0.0 {
-                s.negative += 1;
-                *v = 0.0;
+        for block in data.chunks_mut(BLOCK) {
+            let (mut nf, mut ng) = (0u32, 0u32);
+            for v in block {
+                let finite = v.is_finite();
+                let neg = *v < 0.0; // false for NaN and -0
+                nf += u32::from(!finite);
+                ng += u32::from(finite & neg);
+                *v = if finite & !neg { *v } else { 0.0 };
             }
+            s.non_finite += nf as usize;
+            s.negative += ng as usize;
         }
         Ok((Self { width, height, data }, s))
     }
@@ -160,9 +164,9 @@ impl DepthMap {
     }
 }
 
-/// Block length of the f16 conversion loops (fixed-size inner loops with local counters
+/// Block length of the conversion loops (fixed-size inner loops with local counters
 /// vectorise).
-const F16_BLOCK: usize = 64;
+const BLOCK: usize = 64;
 
 /// Maps at least this large convert through a per-scale table of all 65,536 f16 patterns
 /// (building it costs about as much as converting that many pixels directly; a lookup is
@@ -199,8 +203,8 @@ fn f16_scale_table(scale: f64) -> F16Table {
 /// for [`F16_TABLE_SCALES`] only).
 fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> Sanitized {
     let (mut non_finite, mut negative) = (0usize, 0usize);
-    for block in bits.chunks(F16_BLOCK) {
-        let mut vals = [0.0f32; F16_BLOCK];
+    for block in bits.chunks(BLOCK) {
+        let mut vals = [0.0f32; BLOCK];
         for (o, &b) in vals.iter_mut().zip(block) {
             *o = table[usize::from(b)];
         }
@@ -222,8 +226,8 @@ fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> S
 /// scalar path through [`DepthMap::from_f32`]; tested for all 65,536 bit patterns).
 fn f16_direct(bits: &[u16], scale: f64, out: &mut Vec<f32>) -> Sanitized {
     let (mut non_finite, mut negative) = (0usize, 0usize);
-    for block in bits.chunks(F16_BLOCK) {
-        let mut vals = [0.0f32; F16_BLOCK];
+    for block in bits.chunks(BLOCK) {
+        let mut vals = [0.0f32; BLOCK];
         let (mut nf, mut ng) = (0u32, 0u32);
         for (o, &b) in vals.iter_mut().zip(block) {
             let (x, special) = f16_bits_to_f32(b);
@@ -318,6 +322,28 @@ mod tests {
                 assert!(d.data().iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
             }
         }
+    }
+
+    #[test]
+    fn from_f32_keeps_and_zeroes_like_the_plain_rule() {
+        // Every class of value, in a length with a remainder block.
+        let vals = [1.5f32, -0.0, 0.0, -2.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e-45];
+        let data: Vec<f32> = (0..1001).map(|i| vals[i % vals.len()] * (1 + i % 3) as f32).collect();
+        let (d, s) = DepthMap::from_f32(1001, 1, data.clone()).unwrap();
+        let mut want = Sanitized::default();
+        for (got, v) in d.data().iter().zip(&data) {
+            let keep = if !v.is_finite() {
+                want.non_finite += 1;
+                false
+            } else if *v < 0.0 {
+                want.negative += 1;
+                false
+            } else {
+                true
+            };
+            assert_eq!(got.to_bits(), if keep { v.to_bits() } else { 0 });
+        }
+        assert_eq!(s, want);
     }
 
     #[test]
