@@ -202,13 +202,10 @@ fn f16_scale_table(scale: f64) -> F16Table {
 /// Appends the table's values for `bits` to `out`; counts from the bit patterns (valid
 /// for [`F16_TABLE_SCALES`] only).
 fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> Sanitized {
+    out.extend(bits.iter().map(|&b| table[usize::from(b)]));
     let (mut non_finite, mut negative) = (0usize, 0usize);
-    for block in bits.chunks(BLOCK) {
-        let mut vals = [0.0f32; BLOCK];
-        for (o, &b) in vals.iter_mut().zip(block) {
-            *o = table[usize::from(b)];
-        }
-        out.extend_from_slice(&vals[..block.len()]);
+    // u32 counters per block (no overflow), so that the loop vectorises.
+    for block in bits.chunks(1 << 16) {
         let (mut nf, mut ng) = (0u32, 0u32);
         for &b in block {
             let special = b & 0x7c00 == 0x7c00;
