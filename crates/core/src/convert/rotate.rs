@@ -99,21 +99,33 @@ impl ImageRotation {
                 got: data.len(),
             });
         }
-        let (nw, _) = self.rotated_size(width, height);
-        let mut out = data.to_vec();
-        for v in 0..height {
-            for u in 0..width {
-                let (x, y) = match self {
-                    Self::None => (u, v),
-                    Self::Ccw90 => (v, width - 1 - u),
-                    Self::Cw90 => (height - 1 - v, u),
-                    Self::Half => (width - 1 - u, height - 1 - v),
-                };
-                let (src, dst) = ((v * width + u) * C, (y * nw + x) * C);
-                out[dst..dst + C].copy_from_slice(&data[src..src + C]);
+        // Output pixels in output order, each read from its source pixel: source (u, v) goes
+        // to (v, width-1-u) for Ccw90, (height-1-v, u) for Cw90, (width-1-u, height-1-v)
+        // for Half.
+        let px = |i: usize| -> [T; C] {
+            let p = &data[i * C..i * C + C];
+            std::array::from_fn(|k| p[k])
+        };
+        let (nw, nh) = self.rotated_size(width, height);
+        let n = width * height;
+        let mut out: Vec<[T; C]> = Vec::with_capacity(n);
+        match self {
+            Self::None => return Ok(data.to_vec()),
+            // Pixel index v*width+u goes to (height-1-v)*width + (width-1-u): the reverse.
+            Self::Half => out.extend((0..n).rev().map(px)),
+            Self::Ccw90 => {
+                for y in 0..nh {
+                    let u = width - 1 - y;
+                    out.extend((0..nw).map(|v| px(v * width + u)));
+                }
+            }
+            Self::Cw90 => {
+                for u in 0..nh {
+                    out.extend((0..nw).map(|x| px((height - 1 - x) * width + u)));
+                }
             }
         }
-        Ok(out)
+        Ok(out.into_flattened())
     }
 
     /// Rotate a depth map (values unchanged: z-depth is the same along the same optical axis).
@@ -129,6 +141,50 @@ impl ImageRotation {
 mod tests {
     use super::*;
     use nalgebra::{Point3, Vector3};
+
+    /// The rotation pixel by pixel (the mapping rule written out).
+    fn rotate_plain<T: Copy, const C: usize>(
+        r: ImageRotation,
+        data: &[T],
+        width: usize,
+        height: usize,
+    ) -> Vec<T> {
+        let (nw, _) = r.rotated_size(width, height);
+        let mut out = data.to_vec();
+        for v in 0..height {
+            for u in 0..width {
+                let (x, y) = match r {
+                    ImageRotation::None => (u, v),
+                    ImageRotation::Ccw90 => (v, width - 1 - u),
+                    ImageRotation::Cw90 => (height - 1 - v, u),
+                    ImageRotation::Half => (width - 1 - u, height - 1 - v),
+                };
+                let (src, dst) = ((v * width + u) * C, (y * nw + x) * C);
+                out[dst..dst + C].copy_from_slice(&data[src..src + C]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn rasters_rotate_as_the_pixel_rule() {
+        for (w, h) in [(5, 3), (1, 4), (4, 1), (7, 7), (1, 1)] {
+            let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 7 % 251) as u8).collect();
+            let z: Vec<f32> = (0..w * h).map(|i| i as f32 * 0.5).collect();
+            for r in [
+                ImageRotation::None,
+                ImageRotation::Ccw90,
+                ImageRotation::Cw90,
+                ImageRotation::Half,
+            ] {
+                let got = r.rotate_raster::<u8, 3>(&rgb, w, h).unwrap();
+                assert_eq!(got, rotate_plain::<u8, 3>(r, &rgb, w, h), "{r:?} {w}x{h}");
+                let got = r.rotate_raster::<f32, 1>(&z, w, h).unwrap();
+                assert_eq!(got, rotate_plain::<f32, 1>(r, &z, w, h), "{r:?} {w}x{h}");
+            }
+        }
+        assert!(ImageRotation::Cw90.rotate_raster::<u8, 3>(&[0; 5], 1, 2).is_err());
+    }
 
     #[test]
     fn projections_follow_the_raster() {
