@@ -45,6 +45,10 @@ class Ticker:
         while self.n < 5:  # sleeping releases the GIL: let the thread start
             time.sleep(0.01)
         sys.setswitchinterval(1000.0)
+        # A GIL wait the ticker began under the old interval would still force one handover
+        # when it times out: sleep (releasing the GIL) so that every later wait of the ticker
+        # starts under the new interval.
+        time.sleep(0.05)
         return self
 
     def __exit__(self, *exc):
