@@ -300,16 +300,8 @@ fn covered_span(
                 return None;
             }
             if !ok(hi) {
-                let (mut good, mut bad) = (lo, hi);
-                while bad - good > 1 {
-                    let mid = good + (bad - good) / 2;
-                    if ok(mid) {
-                        good = mid;
-                    } else {
-                        bad = mid;
-                    }
-                }
-                hi = good;
+                // ok(lo) and !ok(hi): the last covered u.
+                hi = boundary(lo, hi, |u| !ok(u)) - 1;
             }
         } else {
             // Covered on a suffix: the first covered u in lo..=hi.
@@ -317,20 +309,25 @@ fn covered_span(
                 return None;
             }
             if !ok(lo) {
-                let (mut bad, mut good) = (lo, hi);
-                while good - bad > 1 {
-                    let mid = bad + (good - bad) / 2;
-                    if ok(mid) {
-                        good = mid;
-                    } else {
-                        bad = mid;
-                    }
-                }
-                lo = good;
+                lo = boundary(lo, hi, ok);
             }
         }
     }
     Some((lo, hi))
+}
+
+/// The first `u` in `a + 1..=b` where `flipped(u)` holds, given `!flipped(a)` and
+/// `flipped(b)` and a predicate that flips once on `a..=b` (bisection).
+fn boundary(mut a: usize, mut b: usize, flipped: impl Fn(usize) -> bool) -> usize {
+    while b - a > 1 {
+        let mid = a + (b - a) / 2;
+        if flipped(mid) {
+            b = mid;
+        } else {
+            a = mid;
+        }
+    }
+    b
 }
 
 #[cfg(test)]
