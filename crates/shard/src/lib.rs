@@ -63,6 +63,7 @@ pub mod sample;
 pub mod schema;
 pub mod set_writer;
 pub mod view;
+pub mod writeback;
 pub mod writer;
 
 pub use encoded::{EncodedRecord, RecordEncoder};

@@ -1,6 +1,8 @@
 //! The single-file shard writer: streams records to `<path>.tmp` with bounded memory (only
 //! the index and keys are kept), then appends index, key order, keys and footer, fsyncs and
-//! renames into place (docs/FORMAT.md section 10).
+//! renames into place (docs/FORMAT.md section 10). A durable writer asks the kernel to start
+//! writing the file to disk as it grows ([`crate::writeback`]), so the final fsync has only the
+//! tail left.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -13,6 +15,7 @@ use crate::format::{align8, Footer, Header, FOOTER_LEN, INDEX_ENTRY_LEN};
 use crate::reader::IndexEntry;
 use crate::record::{encode, Encoded, OwnedRecord};
 use crate::schema::{Limits, Schema};
+use crate::writeback::Writeback;
 
 /// What a finished shard looks like (the manifest entry's facts).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -41,6 +44,7 @@ pub struct ShardWriter {
     entries: Vec<IndexEntry>,
     keys: Vec<u8>,
     fsync: bool,
+    writeback: Writeback,
 }
 
 impl std::fmt::Debug for ShardWriter {
@@ -95,6 +99,7 @@ impl ShardWriter {
             entries: Vec::new(),
             keys: Vec::new(),
             fsync,
+            writeback: Writeback::default(),
         };
         w.write(&header.encode(), true)?;
         w.write(&json, true)?;
@@ -114,6 +119,11 @@ impl ShardWriter {
             self.meta.update(b);
         }
         self.pos += b.len() as u64;
+        if self.fsync {
+            // What is not in the BufWriter's buffer has been handed to the kernel.
+            let in_kernel = self.pos - out.buffer().len() as u64;
+            self.writeback.advance(out.get_ref(), in_kernel);
+        }
         Ok(())
     }
 
