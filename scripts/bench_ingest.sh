@@ -150,14 +150,15 @@ echo
 echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
   "ingest/bound 1 core (CPU) | ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
   "bound $CORES cores (views/s) | ingest/bound $CORES cores (wall) |" \
-  "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+  "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |" \
+  "bound CPU $CORES/1 |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
   raw="$WORK/$ds"
   rm -rf "$raw"
   sz=$(size_of "$ds")
   if ! synth "$ds" "$raw" "$sz" > /dev/null 2>&1; then
-    echo "| $ds | ${sz:-default} | (skipped: \`geloc synth --layout $ds\` failed) |||||||||||"
+    echo "| $ds | ${sz:-default} | (skipped: \`geloc synth --layout $ds\` failed) ||||||||||||"
     continue
   fi
   trace_inputs "$ds" "$raw"
@@ -172,11 +173,11 @@ for ds in "${DATASETS[@]}"; do
   views=$("$BOUND" --root "$raw" --store "$WORK/store" --threads 1 --runs 1 \
     | sed -n 's/views=\([0-9]*\).*/\1/p')
   w_i1=$(col i1 1) c_i1=$(col i1 2) w_in=$(col in 1) c_in=$(col in 2)
-  w_b1=$(col b1 1) c_b1=$(col b1 2) w_bn=$(col bn 1)
+  w_b1=$(col b1 1) c_b1=$(col b1 2) w_bn=$(col bn 1) c_bn=$(col bn 2)
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
     "$(ratio "$c_i1" "$c_b1")x | $(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
-    "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") |"
+    "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") | $(ratio "$c_bn" "$c_b1") |"
   rm -rf "$raw" "$WORK/store"
 done
 echo
@@ -184,5 +185,6 @@ echo "uptime at end: $(uptime)"
 echo "ingest times are the whole ingest process (start-up, listing, journal, shard files, fsync,"
 traced=$(command -v strace > /dev/null && echo yes || echo "no: every depth-like file")
 echo "manifest); the bound times only its codec work, on the files ingest opened (strace: $traced)."
-echo "'ingest CPU $CORES/1' is the CPU time of the $CORES-core run over the 1-core run (parallel"
-echo "overhead; 1.00 = none)."
+echo "'ingest CPU $CORES/1' and 'bound CPU $CORES/1' are the CPU time of the $CORES-core run over"
+echo "the 1-core run (1.00 = no parallel overhead; the same figure for both means the extra CPU"
+echo "comes from the cores slowing each other down, not from ingest's own parallel structure)."

@@ -106,4 +106,36 @@ mod tests {
         assert_eq!(wb.queued(), 0);
         assert!(wb.disabled || !cfg!(target_os = "linux"));
     }
+
+    #[test]
+    fn a_durable_shard_is_byte_identical_to_an_unsynced_one() {
+        use crate::schema::{FieldSpec, Limits, Schema};
+        use crate::writer::ShardWriter;
+        use crate::RecordBuilder;
+        // 24 records of 1 MiB: three writeback requests while the shard streams.
+        let schema = Schema::new("wb-test", vec![FieldSpec::bytes("blob")]).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut files = Vec::new();
+        for fsync in [true, false] {
+            let path = dir.path().join(format!("s-{fsync}.gshd"));
+            let mut w = ShardWriter::create_opts(&path, &schema, Limits::default(), fsync).unwrap();
+            for i in 0..24u32 {
+                let blob: Vec<u8> =
+                    (0..(1u32 << 20)).map(|j| (j.wrapping_mul(i + 7) >> 3) as u8).collect();
+                let mut b = RecordBuilder::new(&schema, format!("k/{i:03}"));
+                b.bytes("blob", &blob).unwrap();
+                w.push(&b.build().unwrap()).unwrap();
+            }
+            let queued = w.writeback_queued();
+            if fsync && cfg!(target_os = "linux") {
+                assert!(queued >= 2 * WRITEBACK_CHUNK, "durable writer queued only {queued} bytes");
+            } else {
+                assert_eq!(queued, 0);
+            }
+            let summary = w.finish().unwrap();
+            files.push((std::fs::read(&path).unwrap(), summary.xxh3));
+        }
+        assert!(files[0].0.len() > 3 * WRITEBACK_CHUNK as usize);
+        assert_eq!(files[0], files[1]);
+    }
 }

@@ -144,6 +144,12 @@ impl ShardWriter {
         self.pos - self.data_offset
     }
 
+    /// Offset up to which early writeback was requested.
+    #[cfg(test)]
+    pub(crate) fn writeback_queued(&self) -> u64 {
+        self.writeback.queued()
+    }
+
     /// Encode and append a record; returns its id in this shard.
     pub fn push(&mut self, rec: &OwnedRecord) -> Result<u64> {
         let enc = encode(&self.schema, rec, &self.limits)?;
