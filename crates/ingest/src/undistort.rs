@@ -62,9 +62,11 @@
 //!
 //! The map is built once per camera ([`UndistortMap::new`], or
 //! [`UndistortMap::from_normalized`] for another lens model and border rule) and holds 12
-//! bytes per pixel: the top-left tap and the position's fractional parts in 1/4096 px
-//! (truncated), from which both the bilinear weights (rounded to 1/2048) and the exact
-//! nearest pixel (`frac >= 1/2` is exact at that resolution) follow.
+//! bytes per pixel: the bilinear sample (top-left tap and the fractions rounded to 1/2048,
+//! from the position's fractional parts in 1/4096 px, truncated) and the exact nearest pixel
+//! (`frac >= 1/2` is exact at 1/4096 px), plus the runs of output pixels outside the source.
+//! Resampling is one branch-free pass over the samples (the four taps are two pairs of
+//! adjacent source pixels, all inside the image) followed by zeroing the outside runs.
 //!
 //! The output has the input's size.
 
@@ -152,17 +154,21 @@ pub enum SourceRegion {
     HalfOpen,
 }
 
-/// One output pixel's source: top-left tap `(x, y)` (`x == u32::MAX`: outside) and the
-/// fractional parts of the position in 1/4096 px, truncated.
+/// One output pixel's bilinear sample: the top-left tap `off` (a source pixel index) and the
+/// fractions `qx, qy` in 1/2048 px (`0..=ONE`). A tap on the last column (row), whose
+/// fraction is 0, is stored one column (row) to the left (up) with fraction `ONE`: the same
+/// four integer weights on the same pixels, and all four taps are inside the image (when it
+/// is at least 2 x 2), so sampling needs no per-pixel branch. Outside pixels hold tap 0 and
+/// are zeroed afterwards from [`UndistortMap::outside`].
 #[derive(Debug, Clone, Copy)]
-struct Tap {
-    x: u32,
-    y: u32,
-    fx: u16,
-    fy: u16,
+struct Bilinear {
+    off: u32,
+    qx: u16,
+    qy: u16,
 }
 
-const OUTSIDE: Tap = Tap { x: u32::MAX, y: 0, fx: 0, fy: 0 };
+/// `near` of a pixel outside the source image.
+const NO_SOURCE: u32 = u32::MAX;
 
 /// Per output pixel, where it samples the distorted image (see the module docs).
 #[derive(Debug, Clone)]
@@ -171,7 +177,12 @@ pub struct UndistortMap {
     pub width: usize,
     /// Output (and source) height.
     pub height: usize,
-    taps: Vec<Tap>,
+    /// Bilinear sample per output pixel.
+    bil: Vec<Bilinear>,
+    /// Nearest source pixel per output pixel ([`NO_SOURCE`]: outside).
+    near: Vec<u32>,
+    /// Runs `start..end` of output pixels outside the source image, in order.
+    outside: Vec<(u32, u32)>,
 }
 
 impl UndistortMap {
@@ -202,41 +213,84 @@ impl UndistortMap {
         };
         // The normalised x of every column, computed once (the same operations per pixel).
         let cols: Vec<f64> = (0..width).map(|u| (u as f64 - k.cx) / k.fx).collect();
-        let mut taps = Vec::with_capacity(width * height);
+        let n = width * height;
+        let mut map = Self {
+            width,
+            height,
+            bil: Vec::with_capacity(n),
+            near: Vec::with_capacity(n),
+            outside: Vec::new(),
+        };
+        let half = 1u16 << FRAC_BITS;
         for v in 0..height {
             let b = (v as f64 - k.cy) / k.fy;
-            taps.extend(cols.iter().map(|&a| {
+            for &a in &cols {
                 let (sx, sy) = source(a, b);
-                if !(inside(sx, wm) && inside(sy, hm)) {
-                    return OUTSIDE;
+                // (Pixel indices are u32: a map of 2^32 - 1 pixels or more samples nothing;
+                // the callers' allocation limits are far below that.)
+                if !(inside(sx, wm) && inside(sy, hm)) || n >= NO_SOURCE as usize {
+                    map.push_outside();
+                    continue;
                 }
                 // 0 <= s <= size - 1 here, so truncation is `floor` and the casts are exact;
                 // `s - floor(s)` is exact and scaling by a power of two too.
-                let (x0, y0) = (sx as i64, sy as i64);
-                let frac = |s: f64, i: i64| ((s - i as f64) * STORE_SCALE) as u16;
-                Tap { x: x0 as u32, y: y0 as u32, fx: frac(sx, x0), fy: frac(sy, y0) }
-            }));
+                let (x0, y0) = (sx as usize, sy as usize);
+                let frac = |s: f64, i: usize| ((s - i as f64) * STORE_SCALE) as u16;
+                let (fx, fy) = (frac(sx, x0), frac(sy, y0));
+                // Nearest: `frac >= 1/2` is exact at 1/4096 px.
+                let nx = (x0 + usize::from(fx >= half)).min(width - 1);
+                let ny = (y0 + usize::from(fy >= half)).min(height - 1);
+                map.near.push((ny * width + nx) as u32);
+                // Half-up round of the 1/4096 fraction to 1/2048: 0..=ONE; ONE only for a
+                // fraction above 1 - 1/4096, whose position is not on the last column / row.
+                let (mut qx, mut qy) = ((fx as u32 + 1) >> 1, (fy as u32 + 1) >> 1);
+                let (mut tx, mut ty) = (x0, y0);
+                if tx + 1 == width && tx > 0 {
+                    (tx, qx) = (tx - 1, ONE);
+                }
+                if ty + 1 == height && ty > 0 {
+                    (ty, qy) = (ty - 1, ONE);
+                }
+                map.bil.push(Bilinear {
+                    off: (ty * width + tx) as u32,
+                    qx: qx as u16,
+                    qy: qy as u16,
+                });
+            }
         }
-        Self { width, height, taps }
+        map
     }
 
-    /// Bilinear taps of output pixel `i` (`None` outside the source): the top-left source
-    /// pixel, the offsets to the right and lower taps (0 where that tap's weight is 0, so no
-    /// tap past the last column / row is read) and the integer weights of the four taps
-    /// (top-left, top-right, bottom-left, bottom-right; they sum to `ONE^2`).
-    #[inline(always)]
-    fn bilinear(&self, i: usize) -> Option<(usize, usize, usize, [u32; 4])> {
-        let t = *self.taps.get(i)?;
-        if t.x == u32::MAX {
-            return None;
+    /// Appends an output pixel outside the source image.
+    fn push_outside(&mut self) {
+        let i = self.bil.len() as u32;
+        match self.outside.last_mut() {
+            Some(run) if run.1 == i => run.1 = i + 1,
+            _ => self.outside.push((i, i + 1)),
         }
-        // Half-up round of the 1/4096 fraction to 1/2048: 0..=ONE; ONE only for a fraction
-        // above 1 - 1/4096, whose position is not on the last column / row.
-        let (qx, qy) = ((u32::from(t.fx) + 1) >> 1, (u32::from(t.fy) + 1) >> 1);
+        self.bil.push(Bilinear { off: 0, qx: 0, qy: 0 });
+        self.near.push(NO_SOURCE);
+    }
+
+    /// Sets the outside pixels of an output of `channels` values per pixel to 0.
+    fn zero_outside<T: Copy + Default>(&self, out: &mut [T], channels: usize) {
+        for &(s, e) in &self.outside {
+            if let Some(run) = out.get_mut(s as usize * channels..e as usize * channels) {
+                run.fill(T::default());
+            }
+        }
+    }
+
+    /// Bilinear taps of output pixel `b`, the general (checked) form: the top-left source
+    /// pixel, the offsets to the right and lower taps (0 where that tap's weight is 0) and the
+    /// integer weights of the four taps (top-left, top-right, bottom-left, bottom-right; they
+    /// sum to `ONE^2`).
+    #[inline(always)]
+    fn taps(&self, b: Bilinear) -> (usize, usize, usize, [u32; 4]) {
+        let (qx, qy) = (u32::from(b.qx), u32::from(b.qy));
         let dx = usize::from(qx != 0);
         let dy = if qy != 0 { self.width } else { 0 };
-        let w = [(ONE - qx) * (ONE - qy), qx * (ONE - qy), (ONE - qx) * qy, qx * qy];
-        Some((t.y as usize * self.width + t.x as usize, dx, dy, w))
+        (b.off as usize, dx, dy, weights(qx, qy))
     }
 
     /// Resamples an interleaved 8-bit image with `channels` channels.
@@ -247,40 +301,60 @@ impl UndistortMap {
         }
         let mut out = vec![0u8; expected];
         match channels {
-            1 => self.remap_fixed::<1>(src, &mut out),
-            3 => self.remap_fixed::<3>(src, &mut out),
-            _ => {
-                for (i, px) in out.chunks_exact_mut(channels).enumerate() {
-                    let Some((j, dx, dy, wt)) = self.bilinear(i) else { continue };
-                    let taps = [j, j + dx, j + dy, j + dy + dx];
-                    for (c, o) in px.iter_mut().enumerate() {
-                        let at = |t: usize| u32::from(src[taps[t] * channels + c]);
-                        let v = wt[0] * at(0) + wt[1] * at(1) + wt[2] * at(2) + wt[3] * at(3);
-                        *o = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
-                    }
-                }
-            }
+            1 => self.remap_fixed::<1>(src, &mut out, |v| v),
+            3 => self.remap_fixed::<3>(src, &mut out, |v| v),
+            _ => self.remap_general(src, channels, &mut out),
         }
+        self.zero_outside(&mut out, channels);
         Ok(out)
     }
 
-    /// [`UndistortMap::remap_u8`] for a channel count known at compile time.
-    fn remap_fixed<const C: usize>(&self, src: &[u8], out: &mut [u8]) {
-        let px_at = |j: usize| -> Option<&[u8; C]> { src.get(j * C..j * C + C)?.try_into().ok() };
-        for (i, px) in out.chunks_exact_mut(C).enumerate() {
-            let Some((j, dx, dy, wt)) = self.bilinear(i) else { continue };
-            let (Some(pa), Some(pb), Some(pc), Some(pd)) =
-                (px_at(j), px_at(j + dx), px_at(j + dy), px_at(j + dy + dx))
+    /// [`UndistortMap::remap_u8`] for any channel count, every tap checked.
+    fn remap_general(&self, src: &[u8], channels: usize, out: &mut [u8]) {
+        if channels == 0 {
+            return;
+        }
+        for (px, &b) in out.chunks_exact_mut(channels).zip(&self.bil) {
+            let (j, dx, dy, wt) = self.taps(b);
+            let taps = [j, j + dx, j + dy, j + dy + dx];
+            for (c, o) in px.iter_mut().enumerate() {
+                let at = |t: usize| src.get(taps[t] * channels + c).copied().map_or(0, u32::from);
+                let v = wt[0] * at(0) + wt[1] * at(1) + wt[2] * at(2) + wt[3] * at(3);
+                *o = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
+            }
+        }
+    }
+
+    /// [`UndistortMap::remap_u8`] for a channel count known at compile time, each value
+    /// passed through `post` (outside pixels are left to the caller). The four taps are two
+    /// pairs of adjacent pixels, read as two slices; only images narrower or lower than 2
+    /// pixels take the checked path.
+    #[inline(always)]
+    fn remap_fixed<const C: usize>(&self, src: &[u8], out: &mut [u8], post: impl Fn(u8) -> u8) {
+        let row = C * self.width;
+        for (px, &b) in out.chunks_exact_mut(C).zip(&self.bil) {
+            let j = C * b.off as usize;
+            let (Some(top), Some(bot)) = (src.get(j..j + 2 * C), src.get(j + row..j + row + 2 * C))
             else {
+                let (j, dx, dy, wt) = self.taps(b);
+                let at = |p: usize, c: usize| src.get(p * C + c).copied().map_or(0, u32::from);
+                for (c, o) in px.iter_mut().enumerate() {
+                    let v = wt[0] * at(j, c)
+                        + wt[1] * at(j + dx, c)
+                        + wt[2] * at(j + dy, c)
+                        + wt[3] * at(j + dy + dx, c);
+                    *o = post(((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8);
+                }
                 continue;
             };
-            for (ch, o) in px.iter_mut().enumerate().take(C) {
-                let v = wt[0] * u32::from(pa[ch])
-                    + wt[1] * u32::from(pb[ch])
-                    + wt[2] * u32::from(pc[ch])
-                    + wt[3] * u32::from(pd[ch]);
+            let wt = weights(u32::from(b.qx), u32::from(b.qy));
+            for c in 0..C {
+                let v = wt[0] * u32::from(top[c])
+                    + wt[1] * u32::from(top[c + C])
+                    + wt[2] * u32::from(bot[c])
+                    + wt[3] * u32::from(bot[c + C]);
                 // At most 255 * ONE^2 + HALF_SUM < 2^31; the result is at most 255.
-                *o = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
+                px[c] = post(((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8);
             }
         }
     }
@@ -288,33 +362,19 @@ impl UndistortMap {
     /// Resamples an anonymisation mask: 255 where valid, 0 where any anonymised weight
     /// survives the rounding, and 0 outside the source image.
     pub fn remap_mask(&self, mask: &[u8]) -> Result<Vec<u8>, UndistortError> {
-        let mut m = self.remap_u8(mask, 1)?;
-        // Outside the source `remap_u8` leaves 0 already.
-        for v in m.iter_mut() {
-            if *v < 255 {
-                *v = 0;
-            }
+        let expected = self.width * self.height;
+        if mask.len() != expected {
+            return Err(UndistortError::BufferSize { got: mask.len(), expected });
         }
+        let mut m = vec![0u8; expected];
+        self.remap_fixed::<1>(mask, &mut m, |v| if v < 255 { 0 } else { 255 });
+        self.zero_outside(&mut m, 1);
         Ok(m)
     }
 
     /// An all-valid mask pushed through the map (0 only outside the source image).
     pub fn coverage_mask(&self) -> Vec<u8> {
-        self.taps.iter().map(|t| if t.x == u32::MAX { 0 } else { 255 }).collect()
-    }
-
-    /// Source pixel of output pixel `i` by nearest neighbour (`round` of the position, exact:
-    /// the stored fraction is at least 1/2 exactly when the position's is), `None` outside.
-    #[inline(always)]
-    fn nearest(&self, i: usize) -> Option<usize> {
-        let t = *self.taps.get(i)?;
-        if t.x == u32::MAX {
-            return None;
-        }
-        let half = 1u16 << FRAC_BITS;
-        let x = (t.x as usize + usize::from(t.fx >= half)).min(self.width - 1);
-        let y = (t.y as usize + usize::from(t.fy >= half)).min(self.height - 1);
-        Some(y * self.width + x)
+        self.near.iter().map(|&j| if j == NO_SOURCE { 0 } else { 255 }).collect()
     }
 
     /// Resamples per-pixel values by nearest neighbour (`round` of the source position; no
@@ -325,8 +385,144 @@ impl UndistortMap {
         if src.len() != expected {
             return Err(UndistortError::BufferSize { got: src.len(), expected });
         }
-        Ok((0..expected)
-            .map(|i| self.nearest(i).and_then(|j| src.get(j)).copied().unwrap_or(outside))
-            .collect())
+        // `NO_SOURCE` is never a valid index (the map has fewer than 2^32 - 1 pixels).
+        Ok(self.near.iter().map(|&j| src.get(j as usize).copied().unwrap_or(outside)).collect())
+    }
+}
+
+/// The integer bilinear weights of fractions `qx, qy` (1/2048 px): top-left, top-right,
+/// bottom-left, bottom-right, summing to `ONE^2`.
+#[inline(always)]
+fn weights(qx: u32, qy: u32) -> [u32; 4] {
+    [(ONE - qx) * (ONE - qy), qx * (ONE - qy), (ONE - qx) * qy, qx * qy]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// xorshift in [0, 1).
+    fn rng(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Source positions of every output pixel: random ones (some outside), and the cases at
+    /// the border: exactly on the last column / row, just below them (the fraction rounds to
+    /// 1), integers, just outside, NaN.
+    fn positions(w: usize, h: usize, seed: u64) -> Vec<(f64, f64)> {
+        let mut r = rng(seed);
+        let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
+        let special = |m: f64, r: &mut dyn FnMut() -> f64| match (r() * 8.0) as u32 {
+            0 => m,
+            1 => m - 1e-9,
+            2 => (r() * (m + 1.0)).floor().min(m),
+            3 => m + 1e-9,
+            4 => -1e-9,
+            5 => 0.0,
+            _ => r() * (m + 1.0) - 0.5,
+        };
+        (0..w * h)
+            .map(|_| match (r() * 10.0) as u32 {
+                0 => (f64::NAN, 0.0),
+                1..=4 => (special(wm, &mut r), special(hm, &mut r)),
+                _ => (r() * (wm + 1.0) - 0.5, r() * (hm + 1.0) - 0.5),
+            })
+            .collect()
+    }
+
+    /// The module docs' rule, from the position itself: the bilinear source sample
+    /// (top-left tap, 1/2048 fractions) and the nearest pixel, `None` outside.
+    fn rule(
+        (sx, sy): (f64, f64),
+        w: usize,
+        h: usize,
+        region: SourceRegion,
+    ) -> Option<((usize, usize, u32, u32), usize)> {
+        let ok = |s: f64, m: f64| match region {
+            SourceRegion::Closed => s >= 0.0 && s <= m,
+            SourceRegion::HalfOpen => s >= 0.0 && s < m,
+        };
+        if !(ok(sx, w as f64 - 1.0) && ok(sy, h as f64 - 1.0)) {
+            return None;
+        }
+        let (x0, y0) = (sx.floor(), sy.floor());
+        let (fx, fy) = (((sx - x0) * 4096.0).trunc() as u32, ((sy - y0) * 4096.0).trunc() as u32);
+        let (x0, y0) = (x0 as usize, y0 as usize);
+        let nx = (x0 + usize::from(fx >= 2048)).min(w - 1);
+        let ny = (y0 + usize::from(fy >= 2048)).min(h - 1);
+        Some(((x0, y0, fx.div_ceil(2), fy.div_ceil(2)), ny * w + nx))
+    }
+
+    /// Bilinear value of channel `c` by the rule (taps of weight 0 past the image not read).
+    fn bilinear_ref(src: &[u8], w: usize, ch: usize, c: usize, t: (usize, usize, u32, u32)) -> u8 {
+        let (x0, y0, qx, qy) = t;
+        let taps = [
+            (x0, y0, (2048 - qx) * (2048 - qy)),
+            (x0 + 1, y0, qx * (2048 - qy)),
+            (x0, y0 + 1, (2048 - qx) * qy),
+            (x0 + 1, y0 + 1, qx * qy),
+        ];
+        let mut v = 0u64;
+        for (x, y, wt) in taps {
+            if wt > 0 {
+                v += u64::from(wt) * u64::from(src[(y * w + x) * ch + c]);
+            }
+        }
+        ((v + (1 << 21)) >> 22) as u8
+    }
+
+    #[test]
+    fn remaps_equal_the_rule_on_random_maps_and_borders() {
+        let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
+        let sizes = [(37, 23), (7, 5), (2, 2), (1, 4), (4, 1), (1, 1), (64, 3)];
+        let mut checked = [0usize; 3];
+        for (si, &(w, h)) in sizes.iter().enumerate() {
+            for region in [SourceRegion::Closed, SourceRegion::HalfOpen] {
+                let pos = positions(w, h, 0x51_7cc1_b727_220a ^ si as u64);
+                let mut it = pos.iter();
+                let map =
+                    UndistortMap::from_normalized(&k, w, h, region, |_, _| *it.next().unwrap());
+                let mut r = rng(99 + si as u64);
+                for ch in [1usize, 3, 4] {
+                    // Values near 255 too, so that the mask threshold is exercised.
+                    let src: Vec<u8> = (0..w * h * ch)
+                        .map(|_| if r() < 0.7 { 255 } else { (r() * 256.0) as u8 })
+                        .collect();
+                    let out = map.remap_u8(&src, ch).unwrap();
+                    for (i, p) in pos.iter().enumerate() {
+                        for c in 0..ch {
+                            let want = rule(*p, w, h, region)
+                                .map_or(0, |(t, _)| bilinear_ref(&src, w, ch, c, t));
+                            assert_eq!(out[i * ch + c], want, "{w}x{h} ch {ch} px {i} at {p:?}");
+                        }
+                    }
+                    if ch == 1 {
+                        let m = map.remap_mask(&src).unwrap();
+                        let want: Vec<u8> =
+                            out.iter().map(|&v| if v == 255 { 255 } else { 0 }).collect();
+                        assert_eq!(m, want);
+                        let near = map.remap_nearest(&src, 7).unwrap();
+                        let cover = map.coverage_mask();
+                        for (i, p) in pos.iter().enumerate() {
+                            let rl = rule(*p, w, h, region);
+                            assert_eq!(near[i], rl.map_or(7, |(_, j)| src[j]), "nearest {i}");
+                            assert_eq!(cover[i], if rl.is_some() { 255 } else { 0 });
+                            checked[usize::from(rl.is_some())] += 1;
+                            if rl.is_some_and(|((x, y, _, _), _)| x + 1 == w || y + 1 == h) {
+                                checked[2] += 1;
+                            }
+                        }
+                    }
+                }
+                assert!(map.remap_u8(&[0u8; 3], 2).is_err() || w * h * 2 == 3);
+            }
+        }
+        // Outside pixels, inside ones and ones on the last column / row were all exercised.
+        assert!(checked.iter().all(|&n| n > 50), "{checked:?}");
     }
 }
