@@ -114,18 +114,53 @@ fn camera_plan(cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<Camera
     }
 }
 
-/// Reads the iPhone frames of one scene (camera plans cached per camera id).
+/// What a camera plan is a function of: model, size and the parameters' bits.
+type CameraKey = (CameraModel, u64, u64, Vec<u64>);
+
+/// The key of `cam`'s plan.
+fn camera_key(cam: &Camera) -> CameraKey {
+    (cam.model, cam.width, cam.height, cam.params.iter().map(|p| p.to_bits()).collect())
+}
+
+/// Reads the iPhone frames of one scene (camera plans cached per camera id, and shared by
+/// the ids whose cameras are identical: a model may repeat one camera per frame).
 pub(crate) struct IphoneReader<'a> {
     pub scene: &'a SceneRef,
     pub idir: PathBuf,
     pub bin: Option<BinFrames>,
-    plans: BTreeMap<u32, Result<CameraPlan, Fault>>,
+    /// Per camera id, the index of its plan in `built` (or why it has none).
+    plans: BTreeMap<u32, Result<usize, Fault>>,
+    /// The plans built, with the key of the camera they were built for.
+    built: Vec<(CameraKey, CameraPlan)>,
 }
 
 impl<'a> IphoneReader<'a> {
     /// A reader of `idir` (`<scene>/iphone`) with the scene's `depth.bin` frames, if any.
     pub fn new(scene: &'a SceneRef, idir: PathBuf, bin: Option<BinFrames>) -> Self {
-        Self { scene, idir, bin, plans: BTreeMap::new() }
+        Self { scene, idir, bin, plans: BTreeMap::new(), built: Vec::new() }
+    }
+
+    /// The plan of `cam` (built once per distinct camera; an identical camera's plan is the
+    /// same pure function of its model, size and parameters).
+    fn plan(&mut self, cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<usize, Fault> {
+        let copy = |r: &Result<usize, Fault>| match r {
+            Ok(i) => Ok(*i),
+            Err(f) => Err(Fault::new(&f.path, f.reason, &f.detail)),
+        };
+        if let Some(r) = self.plans.get(&cam.id) {
+            return copy(r);
+        }
+        let key = camera_key(cam);
+        let r = match self.built.iter().position(|(k, _)| *k == key) {
+            Some(i) => Ok(i),
+            None => camera_plan(cam, cams_file, limits).map(|plan| {
+                self.built.push((key, plan));
+                self.built.len() - 1
+            }),
+        };
+        let out = copy(&r);
+        self.plans.insert(cam.id, r);
+        out
     }
 
     /// The view of iPhone image `im` (file `name`, id `stem`).
@@ -152,13 +187,11 @@ impl<'a> IphoneReader<'a> {
                 format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
             ));
         }
-        let plan = self
-            .plans
-            .entry(cam.id)
-            .or_insert_with(|| camera_plan(cam, &cams_file, limits))
-            .as_ref()
-            .map_err(|f| Fault::new(&f.path, f.reason, &f.detail))?;
-        let (k, map) = (plan.0, plan.1.as_ref());
+        let plan = self.plan(cam, &cams_file, limits)?;
+        let Some((_, (k, map))) = self.built.get(plan) else {
+            return Err(Fault::new(&cams_file, "invalid_intrinsics", "camera plan missing"));
+        };
+        let (k, map) = (*k, map.as_ref());
         let pose = world_from_cam(im.qvec, im.tvec)
             .map_err(|e| Fault::new(&mdir.join("images.*"), "invalid_pose", e))?;
         let rgb = match map {
