@@ -237,21 +237,35 @@ impl ShardSetWriter {
         self.push_payload(rec.key(), Payload::Stored(stored))
     }
 
+    /// Whether the current shard is full for a record of `len` bytes (the next push then
+    /// closes it first).
+    fn full_for(&self, len: u64) -> bool {
+        let (count, data) = match &self.current {
+            Current::None => (0, 0),
+            Current::Writing(w) => (w.len(), w.data_bytes()),
+            Current::Matching { pos, data, .. } => (*pos, *data),
+        };
+        count > 0
+            && (data.saturating_add(len) > self.opts.target_shard_bytes
+                || count >= self.opts.max_records_per_shard)
+    }
+
+    /// True when pushing a record of `record_len` stored bytes (e.g.
+    /// [`EncodedRecord::len`]) will first finish a shard this writer wrote (fsync and rename:
+    /// its records become durable). A caller keeping its own log of what is stored, such as
+    /// ingest's journal, makes that log durable before such a push. Re-checked shards of an
+    /// earlier run are already complete and do not count.
+    pub fn will_finish_shard(&self, record_len: u64) -> bool {
+        matches!(self.current, Current::Writing(_)) && self.full_for(record_len)
+    }
+
     fn push_payload(&mut self, key: &str, payload: Payload<'_, '_>) -> Result<()> {
         let (len, xxh3) = match &payload {
             Payload::Encoded(enc) => (enc.len(), enc.xxh3()),
             Payload::Ready(enc, xxh3) => (enc.len(), *xxh3),
             Payload::Stored(b) => (b.len() as u64, xxhash_rust::xxh3::xxh3_64(b)),
         };
-        let (count, data) = match &self.current {
-            Current::None => (0, 0),
-            Current::Writing(w) => (w.len(), w.data_bytes()),
-            Current::Matching { pos, data, .. } => (*pos, *data),
-        };
-        let full = count > 0
-            && (data.saturating_add(len) > self.opts.target_shard_bytes
-                || count >= self.opts.max_records_per_shard);
-        if full {
+        if self.full_for(len) {
             self.close_current()?;
         }
         if matches!(self.current, Current::None) {

@@ -207,3 +207,45 @@ fn duplicate_keys_are_refused() {
     assert!(!d.path().join("x.gshd").exists());
     assert!(!d.path().join("x.gshd.tmp").exists(), "an unfinished writer removes its .tmp");
 }
+
+/// Finished shards (renamed into place) in `dir`.
+fn finished_shards(dir: &Path) -> usize {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".gshd"))
+        .count()
+}
+
+#[test]
+fn will_finish_shard_predicts_every_rollover() {
+    let d = tempfile::tempdir().unwrap();
+    let schema = demo_schema();
+    let enc = geloc_shard::RecordEncoder::new(&schema, Limits::default()).unwrap();
+    let mut w = ShardSetWriter::create(d.path(), &schema, opts()).unwrap();
+    let mut predicted = 0;
+    for i in 0..40u64 {
+        // Records of varying size, so that rollovers fall at irregular places.
+        let rec =
+            enc.encode(demo_record(&schema, i, 100 + (i as usize * 37) % 400).unwrap()).unwrap();
+        let before = finished_shards(d.path());
+        let will = w.will_finish_shard(rec.len());
+        w.push_encoded(&rec).unwrap();
+        let after = finished_shards(d.path());
+        assert_eq!(after - before, usize::from(will), "record {i}");
+        predicted += usize::from(will);
+    }
+    let m = w.finish().unwrap();
+    assert!(predicted >= 3, "only {predicted} rollovers");
+    assert_eq!(m.shards.len(), predicted + 1);
+
+    // Re-running over the kept shards: they are complete already, so passing them finishes
+    // nothing anew.
+    let mut w = ShardSetWriter::create(d.path(), &schema, opts()).unwrap();
+    for i in 0..40u64 {
+        let rec =
+            enc.encode(demo_record(&schema, i, 100 + (i as usize * 37) % 400).unwrap()).unwrap();
+        assert!(!w.will_finish_shard(rec.len()), "record {i} of a kept shard");
+        w.push_encoded(&rec).unwrap();
+    }
+    assert_eq!(w.finish().unwrap(), m);
+}

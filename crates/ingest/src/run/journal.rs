@@ -3,6 +3,15 @@
 //! and flushed after the scene's records were pushed. After a crash the journal says which
 //! scenes finished and with which skips; the shard set says which records survived.
 //! A torn last line is ignored.
+//!
+//! Durability (group commit): lines are handed to the kernel at once (a killed process loses
+//! none) but fsynced only by [`Journal::sync`], which ingest calls before every push that
+//! finishes a shard and before the store is committed. That is all a resume needs: it keeps
+//! only finished shards, so a line matters after a power loss only for a scene with records in
+//! a finished shard, and every such line was synced before that shard was. Lines of scenes in
+//! the unfinished shard may be lost with the shard; those scenes are read again. One fsync
+//! per shard instead of one per scene keeps the writing thread from waiting on the disk for
+//! every scene (datasets such as RealEstate10K have tens of thousands of small scenes).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -43,6 +52,8 @@ pub struct Journal {
     path: PathBuf,
     file: std::fs::File,
     fsync: bool,
+    /// Lines appended since the last [`Journal::sync`].
+    unsynced: bool,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
@@ -100,19 +111,29 @@ impl Journal {
         }
         write_atomic(path, &text, fsync)?;
         let file = std::fs::OpenOptions::new().append(true).open(path).map_err(io(path))?;
-        Ok(Journal { path: path.to_path_buf(), file, fsync })
+        Ok(Journal { path: path.to_path_buf(), file, fsync, unsynced: false })
     }
 
-    /// Append a finished scene (flushed; fsynced unless disabled).
+    /// Append a finished scene (written to the kernel; durable after the next
+    /// [`Journal::sync`]).
     pub fn append(&mut self, s: &JournalScene) -> Result<(), StoreError> {
         let mut line = serde_json::to_vec(s).unwrap_or_default();
         line.push(b'\n');
         self.file.write_all(&line).map_err(io(&self.path))?;
         self.file.flush().map_err(io(&self.path))?;
-        if self.fsync {
-            self.file.sync_data().map_err(io(&self.path))?;
-        }
+        self.unsynced = true;
         Ok(())
+    }
+
+    /// Make every appended line durable (fsync unless disabled; nothing to do when no line
+    /// was appended since the last call). Returns whether an fsync was issued.
+    pub fn sync(&mut self) -> Result<bool, StoreError> {
+        if !(self.fsync && self.unsynced) {
+            return Ok(false);
+        }
+        self.file.sync_data().map_err(io(&self.path))?;
+        self.unsynced = false;
+        Ok(true)
     }
 }
 
@@ -129,6 +150,7 @@ mod tests {
         let mut j = Journal::create(&p, "abc", std::slice::from_ref(&a), false).unwrap();
         let b = JournalScene { scene: "b".into(), views: 0, skips: vec![] };
         j.append(&b).unwrap();
+        assert!(!j.sync().unwrap(), "fsync disabled: nothing to do");
         drop(j);
         let (h, s) = read_journal(&p).unwrap().unwrap();
         assert_eq!((h.as_str(), s.clone()), ("abc", vec![a.clone(), b]));
@@ -138,5 +160,23 @@ mod tests {
         assert_eq!(read_journal(&p).unwrap().unwrap().1.len(), 2, "torn line ignored");
         std::fs::write(&p, b"{\"journal\":\"other\",\"config_xxh3\":\"x\"}\n").unwrap();
         assert!(read_journal(&p).is_err());
+    }
+
+    #[test]
+    fn sync_fsyncs_only_after_appends() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(JOURNAL_NAME);
+        let mut j = Journal::create(&p, "abc", &[], true).unwrap();
+        assert!(!j.sync().unwrap(), "nothing appended since create (which is durable)");
+        let a = JournalScene { scene: "a".into(), views: 1, skips: vec![] };
+        j.append(&a).unwrap();
+        // Appended lines are in the file before any sync (a killed process loses none).
+        assert_eq!(read_journal(&p).unwrap().unwrap().1, vec![a.clone()]);
+        assert!(j.sync().unwrap());
+        assert!(!j.sync().unwrap(), "already durable");
+        j.append(&a).unwrap();
+        j.append(&a).unwrap();
+        assert!(j.sync().unwrap());
+        assert_eq!(read_journal(&p).unwrap().unwrap().1.len(), 3);
     }
 }

@@ -481,6 +481,11 @@ pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestRepor
             drop_first = 0;
         }
         for v in views {
+            // A finished shard must not hold records of scenes the durable journal lacks
+            // (journal.rs: group commit).
+            if writer.will_finish_shard(v) {
+                journal.sync()?;
+            }
             writer.push(v)?;
         }
         let n = r.views.len() as u64;
@@ -524,6 +529,7 @@ pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestRepor
             .and_then(|i| plan.selected.get(i))
             .and_then(|(_, split)| split.clone())
     };
+    journal.sync()?;
     let meta = writer.finish(meta, split_of, opts.fsync)?;
     Ok(IngestReport { meta, log, resumed_scenes: start as u64, resumed_records: rp.records })
 }

@@ -351,6 +351,13 @@ impl ViewStoreWriter {
         Ok(())
     }
 
+    /// True when pushing `v` will first finish a shard (its records become durable): see
+    /// [`geloc_shard::ShardSetWriter::will_finish_shard`]. Ingest makes its journal durable
+    /// before such a push.
+    pub fn will_finish_shard(&self, v: &EncodedView) -> bool {
+        self.set.will_finish_shard(v.record.len())
+    }
+
     /// Views pushed or kept so far.
     pub fn len(&self) -> u64 {
         self.records
