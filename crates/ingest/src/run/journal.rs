@@ -7,9 +7,11 @@
 //! Durability (group commit): lines are handed to the kernel at once (a killed process loses
 //! none) but fsynced only by [`Journal::sync`], which ingest calls before every push that
 //! finishes a shard and before the store is committed. That is all a resume needs: it keeps
-//! only finished shards, so a line matters after a power loss only for a scene with records in
-//! a finished shard, and every such line was synced before that shard was. Lines of scenes in
-//! the unfinished shard may be lost with the shard; those scenes are read again. One fsync
+//! only finished shards, and a scene whose records all lie in them had its line appended
+//! before the push that finished the last of those shards, so that line was synced first. A
+//! scene with records on both sides of the kept shards is recognised as partial from the
+//! records (as after a kill); lines of scenes entirely in the unfinished shard may be lost
+//! with that shard, and those scenes are read again. One fsync
 //! per shard instead of one per scene keeps the writing thread from waiting on the disk for
 //! every scene (datasets such as RealEstate10K have tens of thousands of small scenes).
 
