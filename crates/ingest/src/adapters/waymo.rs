@@ -56,8 +56,8 @@ use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::image_size::{image_dimensions, ImageEncoding};
 use crate::formats::tfrecord::TfRecordReader;
 use crate::formats::waymo_camera::{
-    depth_from_projection, is_distorted, project_points, remove_hidden, surface_from_projection,
-    undistort_map, undistort_with,
+    depth_from_projection, is_distorted, project_points_into, remove_hidden_points, undistort_map,
+    undistort_with, CameraProjection, HiddenScratch,
 };
 use crate::formats::waymo_lidar::{frame_points, LidarPoints};
 use crate::formats::waymo_proto::{decode_frame, CameraImage, Context, Frame, Transform};
@@ -155,6 +155,7 @@ impl Adapter for Waymo {
         }
         let mut context: Option<Context> = None;
         let mut maps = MapCache::default();
+        let mut scratch = Scratch::default();
         for (index, record) in TfRecordReader::open(&path, limits)?.enumerate() {
             let record = record?;
             let frame = decode_frame(&record).map_err(|k| {
@@ -171,7 +172,7 @@ impl Adapter for Waymo {
             }
             let ctx = context.clone().unwrap_or_default();
             let seg = Segment { scene, path: &path, limits };
-            if read_frame(&seg, index, &frame, &ctx, &mut maps, sink).is_break() {
+            if read_frame(&seg, index, &frame, &ctx, &mut maps, &mut scratch, sink).is_break() {
                 break;
             }
         }
@@ -191,6 +192,13 @@ struct FrameCtx<'a> {
     path: &'a Path,
     lidar: &'a Result<LidarPoints, String>,
     limits: &'a Limits,
+}
+
+/// Per-view buffers reused across a segment's views (sizes follow the images).
+#[derive(Default)]
+struct Scratch {
+    proj: CameraProjection,
+    hidden: HiddenScratch,
 }
 
 /// Most undistortion maps kept per segment (a segment has five cameras with fixed intrinsics).
@@ -240,6 +248,7 @@ fn read_frame(
     frame: &Frame,
     ctx: &Context,
     maps: &mut MapCache,
+    scratch: &mut Scratch,
     sink: &mut Sink<'_>,
 ) -> ControlFlow<()> {
     let lidar = frame_points(frame, &ctx.laser_calibrations, seg.limits)
@@ -250,7 +259,7 @@ fn read_frame(
     for img in images {
         let cam = img.name.unwrap_or(0);
         let frame_id = format!("{index:05}_{cam}");
-        let item = match camera_view(&fc, &frame_id, img, ctx, maps) {
+        let item = match camera_view(&fc, &frame_id, img, ctx, maps, scratch) {
             Ok(v) => SceneItem::View(Box::new(v)),
             Err((reason, detail)) => SceneItem::Skipped(Skip {
                 scene: fc.scene.name.clone(),
@@ -294,6 +303,7 @@ fn camera_view(
     img: &CameraImage,
     ctx: &Context,
     maps: &mut MapCache,
+    scratch: &mut Scratch,
 ) -> Result<RawView, Fault> {
     let cam = img.name.unwrap_or(0);
     let cal = ctx
@@ -355,9 +365,10 @@ fn camera_view(
     } else {
         let (w, h) = (w as usize, h as usize);
         // One projection of the points per camera, shared by the depth and the surface.
-        let proj = project_points(&lidar.points, &pose, &k, w, h);
-        let (mut d, _) = depth_from_projection(&proj);
-        remove_hidden(&mut d, &surface_from_projection(lidar, &proj));
+        let proj = &mut scratch.proj;
+        project_points_into(proj, &lidar.points, &pose, &k, w, h);
+        let (mut d, _) = depth_from_projection(proj);
+        remove_hidden_points(&mut d, lidar, proj, &mut scratch.hidden);
         Some(d)
     };
     Ok(RawView {

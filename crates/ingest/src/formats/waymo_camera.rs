@@ -15,6 +15,10 @@
 //! lidar sees surfaces the cameras cannot (parallax), which a per-pixel z-buffer misses.
 //! The points are projected once per camera ([`project_points`]) for both; surface triangles
 //! whose corners all lie beyond one side of the image are culled before set-up.
+//! [`surface_zbuffer`] / [`surface_from_projection`] and [`remove_hidden`] are the plain
+//! definition (a dense surface, then a 3x3 test per depth pixel); ingest uses
+//! [`remove_hidden_points`], which computes the same result (bit for bit, tested) while
+//! rasterising the surface only at the pixels the test reads (see [`hidden`]).
 
 use geloc_core::convert::waymo::Distortion;
 use geloc_core::{DepthMap, Intrinsics, WorldFromCam};
@@ -23,6 +27,9 @@ use nalgebra::Point3;
 use crate::formats::waymo_lidar::LidarPoints;
 use crate::store::Rgb8;
 use crate::undistort::{SourceRegion, UndistortMap};
+
+pub mod hidden;
+pub use hidden::{remove_hidden_points, HiddenScratch};
 
 /// Nearest camera-frame depth (metres) a lidar point may have to be projected.
 pub const MIN_Z: f64 = 0.1;
@@ -74,21 +81,23 @@ pub fn undistort(img: &Rgb8, k: &Intrinsics, d: &Distortion) -> Rgb8 {
 }
 
 /// Lidar points projected into one pinhole camera, once per camera (shared by
-/// [`depth_from_projection`] and [`surface_from_projection`]).
-#[derive(Debug, Clone)]
+/// [`depth_from_projection`] and the surface of [`surface_from_projection`] /
+/// [`remove_hidden_points`]). [`project_points_into`] refills one without reallocating.
+#[derive(Debug, Clone, Default)]
 pub struct CameraProjection {
     /// Image width.
     pub width: usize,
     /// Image height.
     pub height: usize,
-    /// Per point: `(fx x / z + cx, fy y / z + cy, z)` in the camera frame; `None` when
-    /// `z <= MIN_Z` (or NaN).
-    pub uvz: Vec<Option<[f64; 3]>>,
-    /// Per point: `1 / z` (0 where `uvz` is `None`), for the surface's interpolation.
-    pub inv_z: Vec<f64>,
+    /// Per point: `(fx x / z + cx, fy y / z + cy, 1 / z)` in the camera frame (`1 / z` for the
+    /// surface's interpolation); `[0, 0, 0]` where `code` is [`OUT_BEHIND`].
+    pub uvi: Vec<[f64; 3]>,
     /// Per point: [`OUT_LEFT`] | [`OUT_RIGHT`] | [`OUT_TOP`] | [`OUT_BOTTOM`] (the pixel-centre
-    /// rectangle `[0, W-1] x [0, H-1]`), or [`OUT_BEHIND`] for `None`.
+    /// rectangle `[0, W-1] x [0, H-1]`), or [`OUT_BEHIND`] when `z <= MIN_Z` (or NaN).
     pub code: Vec<u8>,
+    /// The points in front whose pixel `(round(u), round(v))` (`floor(u + 0.5)`, likewise
+    /// `v`) lies in the image, in point order: `(row-major pixel index, z as f32)`.
+    pub hits: Vec<(usize, f32)>,
 }
 
 /// Outcode: `u < 0`.
@@ -110,30 +119,53 @@ pub fn project_points(
     w: usize,
     h: usize,
 ) -> CameraProjection {
+    let mut proj = CameraProjection::default();
+    project_points_into(&mut proj, points, world_from_cam, k, w, h);
+    proj
+}
+
+/// [`project_points`] into an existing projection, reusing its buffers.
+pub fn project_points_into(
+    proj: &mut CameraProjection,
+    points: &[Point3<f64>],
+    world_from_cam: &WorldFromCam,
+    k: &Intrinsics,
+    w: usize,
+    h: usize,
+) {
     let cam_from_world = world_from_cam.inverse();
     let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
-    let mut uvz = Vec::with_capacity(points.len());
-    let mut inv_z = Vec::with_capacity(points.len());
-    let mut code = Vec::with_capacity(points.len());
+    let (wf, hf) = (w as f64, h as f64);
+    proj.width = w;
+    proj.height = h;
+    proj.uvi.clear();
+    proj.code.clear();
+    proj.hits.clear();
+    proj.uvi.reserve(points.len());
+    proj.code.reserve(points.len());
     for p in points {
         let q = cam_from_world.apply(p);
         if q.z > MIN_Z {
             let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
-            uvz.push(Some([u, v, q.z]));
-            inv_z.push(1.0 / q.z);
-            code.push(
+            proj.uvi.push([u, v, 1.0 / q.z]);
+            proj.code.push(
                 (if u < 0.0 { OUT_LEFT } else { 0 })
                     | (if u > wm { OUT_RIGHT } else { 0 })
                     | (if v < 0.0 { OUT_TOP } else { 0 })
                     | (if v > hm { OUT_BOTTOM } else { 0 }),
             );
+            // The outcodes are of the pixel-centre rectangle; a point up to half a pixel
+            // outside it still rounds into the image. `floor(a)` is in `[0, W)` exactly when
+            // `a` is (NaN fails), and there it is `a` truncated.
+            let (a, b) = (u + 0.5, v + 0.5);
+            if a >= 0.0 && a < wf && b >= 0.0 && b < hf {
+                proj.hits.push((b as usize * w + a as usize, q.z as f32));
+            }
         } else {
-            uvz.push(None);
-            inv_z.push(0.0);
-            code.push(OUT_BEHIND);
+            proj.uvi.push([0.0; 3]);
+            proj.code.push(OUT_BEHIND);
         }
     }
-    CameraProjection { width: w, height: h, uvz, inv_z, code }
 }
 
 /// Sparse z-depth of `points` (world frame) seen by a pinhole camera of size `w x h`;
@@ -151,29 +183,19 @@ pub fn project_depth(
 /// [`project_depth`] of an existing projection: pixel `(round(u), round(v))` of each point in
 /// front receives its z, the nearest wins.
 pub fn depth_from_projection(proj: &CameraProjection) -> (DepthMap, usize) {
-    let (w, h) = (proj.width, proj.height);
-    let mut depth = DepthMap::zeros(w, h);
+    let mut depth = DepthMap::zeros(proj.width, proj.height);
     let data = depth.data_mut();
-    let (wf, hf) = (w as f64, h as f64);
-    for (q, &code) in proj.uvz.iter().zip(&proj.code) {
-        // The outcodes are of the pixel-centre rectangle; a point up to half a pixel outside
-        // it still rounds into the image, so only "behind" rejects before rounding.
-        let Some([su, sv, z]) = *q else { continue };
-        if code & OUT_BEHIND != 0 {
-            continue;
-        }
-        let u = (su + 0.5).floor();
-        let v = (sv + 0.5).floor();
-        if u.is_nan() || v.is_nan() || u < 0.0 || v < 0.0 || u >= wf || v >= hf {
-            continue;
-        }
-        let Some(cell) = data.get_mut(v as usize * w + u as usize) else { continue };
-        let z = z as f32;
-        if *cell == 0.0 || z < *cell {
+    let mut filled = 0;
+    for &(i, z) in &proj.hits {
+        let Some(cell) = data.get_mut(i) else { continue };
+        // `z > MIN_Z`, so a filled cell is never 0.
+        if *cell == 0.0 {
+            filled += 1;
+            *cell = z;
+        } else if z < *cell {
             *cell = z;
         }
     }
-    let filled = data.iter().filter(|&&z| z > 0.0).count();
     (depth, filled)
 }
 
@@ -241,11 +263,7 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
                         continue;
                     }
                     // (u, v, 1/z) of a corner.
-                    let get = |v: (u32, f32)| {
-                        let i = v.0 as usize;
-                        let [u, v, _] = proj.uvz.get(i).copied().flatten()?;
-                        Some([u, v, *proj.inv_z.get(i)?])
-                    };
+                    let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
                     if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
                         raster(&mut inv_buf, w, h, [pa, pb, pc], max_extent);
                     }

@@ -1,0 +1,476 @@
+//! The fast path of hidden-point removal: [`remove_hidden_points`] returns exactly what
+//! `remove_hidden(depth, &surface_from_projection(lidar, proj))` returns (same depth map,
+//! bit for bit, same count), computing the lidar surface only where it is read.
+//!
+//! Why it is the same:
+//! * [`super::remove_hidden`] reads the surface only in the 3x3 neighbourhood of pixels with
+//!   a depth (`> 0`; the image border clips the neighbourhood). Those pixels form a mask
+//!   (the depth pixels dilated by one pixel, kept as one bit per pixel, 64 to a word); the
+//!   surface is rasterised only at masked pixels, each with the arithmetic of
+//!   [`super::surface_from_projection`]'s rasteriser (same triangles, same edge functions,
+//!   same `1/z` interpolation, same `max`), so every masked pixel holds the same largest
+//!   `1/z`. The triangles are enumerated with the same culling rules (outcodes, range ratio,
+//!   bounding-box extent, degenerate area), which are pure predicates of each triangle.
+//! * The reference's surface value at a pixel is `(1 / q) as f32` (infinite where `q <= 0`,
+//!   no triangle), and a depth is tested against the *largest* surface value of its
+//!   neighbourhood. `(1 / q) as f32` is non-increasing in `q` (both roundings are monotone),
+//!   so that largest value is the one of the *smallest* `q` of the neighbourhood, and it is
+//!   infinite exactly when some neighbour has `q <= 0`. So only one division per depth pixel
+//!   is needed, and the test is the reference's.
+//!
+//! The `1/z` buffer and the masks live in a [`HiddenScratch`] reused from view to view: only
+//! masked pixels are reset, written and read, so no full-image buffer is cleared per view.
+
+use geloc_core::DepthMap;
+
+use super::{
+    CameraProjection, OUT_BEHIND, SURFACE_RANGE_RATIO, VISIBILITY_SLACK, VISIBILITY_SLACK_M,
+};
+use crate::formats::waymo_lidar::{LidarPoints, RangeGrid};
+
+/// Buffers of [`remove_hidden_points`], kept between calls (any image size).
+#[derive(Debug, Clone, Default)]
+pub struct HiddenScratch {
+    /// Largest `1/z` per pixel, valid at masked pixels only.
+    inv: Vec<f64>,
+    /// One bit per pixel with a depth, rows of `words` words.
+    depth_bits: Vec<u64>,
+    /// The depth bits dilated by one pixel horizontally.
+    wide: Vec<u64>,
+    /// The pixels whose surface is read (`wide` dilated by one row).
+    need: Vec<u64>,
+    /// Outcodes of two range-image rows and the AND of each quad's four.
+    codes: [Vec<u8>; 3],
+}
+
+/// Zeroes the depths of `depth` hidden behind the lidar surface of `lidar` seen through
+/// `proj` (the projection of `lidar.points` into the camera of `depth`); returns how many were
+/// removed. Equal to `remove_hidden(depth, &surface_from_projection(lidar, proj))` (see the
+/// module doc); a `proj` of another size removes nothing.
+pub fn remove_hidden_points(
+    depth: &mut DepthMap,
+    lidar: &LidarPoints,
+    proj: &CameraProjection,
+    scratch: &mut HiddenScratch,
+) -> usize {
+    let (w, h) = (depth.width(), depth.height());
+    if (w, h) != (proj.width, proj.height) || w == 0 || h == 0 {
+        return 0;
+    }
+    let words = w.div_ceil(64);
+    mark_needed(depth.data(), w, h, scratch);
+    let HiddenScratch { inv, need, depth_bits, codes, .. } = scratch;
+    if inv.len() < w * h {
+        inv.resize(w * h, 0.0);
+    }
+    for_each_bit(need, words, w, |i| {
+        if let Some(q) = inv.get_mut(i) {
+            *q = 0.0;
+        }
+    });
+    let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
+    let mask = Mask { bits: need, words, w, h };
+    for g in &lidar.grids {
+        grid_triangles(g, proj, codes, |t| raster_masked(inv, &mask, t, max_extent));
+    }
+    let data = depth.data_mut();
+    let mut removed = 0;
+    for_each_bit(depth_bits, words, w, |i| {
+        let (x, y) = (i % w, i / w);
+        let mut low = f64::INFINITY;
+        for yy in y.saturating_sub(1)..(y + 2).min(h) {
+            let row = yy * w;
+            for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                low = low.min(inv.get(row + xx).copied().unwrap_or(0.0));
+            }
+        }
+        // Every neighbour covered (`q > 0`): the farthest surface is `1 / min q`.
+        if low > 0.0 {
+            let far = (1.0 / low) as f32;
+            let Some(cell) = data.get_mut(i) else { return };
+            let d = f64::from(*cell);
+            if far.is_finite() && d > f64::from(far) * (1.0 + VISIBILITY_SLACK) + VISIBILITY_SLACK_M
+            {
+                *cell = 0.0;
+                removed += 1;
+            }
+        }
+    });
+    removed
+}
+
+/// Fills `depth_bits` (pixels with a depth `> 0`) and `need` (those dilated by one pixel in
+/// x and y, clipped to the image).
+fn mark_needed(data: &[f32], w: usize, h: usize, s: &mut HiddenScratch) {
+    let words = w.div_ceil(64);
+    for v in [&mut s.depth_bits, &mut s.wide, &mut s.need] {
+        v.clear();
+        v.resize(words * h, 0);
+    }
+    // Valid bits of the last word of a row.
+    let last = match w % 64 {
+        0 => u64::MAX,
+        r => (1u64 << r) - 1,
+    };
+    for (y, row) in data.chunks_exact(w).take(h).enumerate() {
+        let bits = &mut s.depth_bits[y * words..(y + 1) * words];
+        for (b, chunk) in bits.iter_mut().zip(row.chunks(64)) {
+            let mut m = 0u64;
+            for (k, &d) in chunk.iter().enumerate() {
+                m |= u64::from(d > 0.0) << k;
+            }
+            *b = m;
+        }
+        let wide = &mut s.wide[y * words..(y + 1) * words];
+        for k in 0..words {
+            let b = bits[k];
+            let prev = if k > 0 { bits[k - 1] >> 63 } else { 0 };
+            let next = bits.get(k + 1).map_or(0, |n| n << 63);
+            wide[k] = b | (b << 1) | (b >> 1) | prev | next;
+        }
+        if let Some(l) = wide.last_mut() {
+            *l &= last;
+        }
+    }
+    for y in 0..h {
+        for k in 0..words {
+            let up = if y > 0 { s.wide[(y - 1) * words + k] } else { 0 };
+            let down = s.wide.get((y + 1) * words + k).copied().unwrap_or(0);
+            s.need[y * words + k] = up | s.wide[y * words + k] | down;
+        }
+    }
+}
+
+/// Calls `f` with the row-major pixel index of every set bit, in order.
+fn for_each_bit(bits: &[u64], words: usize, w: usize, mut f: impl FnMut(usize)) {
+    for (n, &word) in bits.iter().enumerate() {
+        let mut m = word;
+        let base = (n / words) * w + (n % words) * 64;
+        while m != 0 {
+            f(base + m.trailing_zeros() as usize);
+            m &= m - 1;
+        }
+    }
+}
+
+/// The pixels to rasterise: one bit per pixel, rows of `words` words.
+struct Mask<'a> {
+    bits: &'a [u64],
+    words: usize,
+    w: usize,
+    h: usize,
+}
+
+/// Calls `f` with every surface triangle `(u, v, 1/z)` of one range image that
+/// [`super::surface_from_projection`] rasterises (before its bounding-box tests), in its
+/// order: quads of neighbouring cells (columns wrapping around), two triangles each, culled by
+/// outcodes and [`SURFACE_RANGE_RATIO`]. The quads whose four corners share an outcode bit
+/// are found a row at a time (a byte-wise AND the compiler vectorises) and skipped in blocks.
+fn grid_triangles(
+    g: &RangeGrid,
+    proj: &CameraProjection,
+    codes: &mut [Vec<u8>; 3],
+    mut f: impl FnMut([[f64; 3]; 3]),
+) {
+    let gw = g.width;
+    if gw == 0 || g.height < 2 {
+        return;
+    }
+    let cell = |i: usize, j: usize| g.cells.get(i * gw + j).copied().flatten();
+    let fill = |row: &mut Vec<u8>, i: usize| {
+        row.clear();
+        row.extend((0..gw).map(|j| match cell(i, j) {
+            Some((p, _)) => proj.code.get(p as usize).copied().unwrap_or(OUT_BEHIND),
+            None => OUT_BEHIND,
+        }));
+    };
+    let [c0, c1, quad_and] = codes;
+    fill(c1, 0);
+    for i in 0..g.height - 1 {
+        std::mem::swap(c0, c1);
+        fill(c1, i + 1);
+        // Per quad (i, j): the AND of its corners' outcodes (non-zero: no triangle drawn).
+        quad_and.clear();
+        quad_and.extend(
+            c0.iter()
+                .zip(&c0[1..])
+                .zip(c1.iter().zip(&c1[1..]))
+                .map(|((a, b), (c, d))| a & b & c & d),
+        );
+        quad_and.push(c0[gw - 1] & c0[0] & c1[gw - 1] & c1[0]);
+        for (block, ands) in quad_and.chunks(32).enumerate() {
+            if ands.iter().fold(u8::MAX, |m, &a| m.min(a)) != 0 {
+                continue;
+            }
+            for (n, _) in ands.iter().enumerate().filter(|(_, &a)| a == 0) {
+                let j = block * 32 + n;
+                let jn = if j + 1 == gw { 0 } else { j + 1 };
+                let cq = [c0[j], c0[jn], c1[j], c1[jn]];
+                let quad = [cell(i, j), cell(i, jn), cell(i + 1, j), cell(i + 1, jn)];
+                for tri in [[0, 1, 2], [1, 3, 2]] {
+                    let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
+                    if (tc[0] | tc[1] | tc[2]) & OUT_BEHIND != 0 || tc[0] & tc[1] & tc[2] != 0 {
+                        continue;
+                    }
+                    let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]])
+                    else {
+                        continue;
+                    };
+                    let (lo, hi) = (a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1));
+                    if hi > lo * SURFACE_RANGE_RATIO {
+                        continue;
+                    }
+                    let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
+                    if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
+                        f([pa, pb, pc]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// [`super::raster`] at the masked pixels of the triangle's bounding box only, with the same
+/// arithmetic per pixel (the row-constant products of the edge functions hoisted, which
+/// leaves every value as it is).
+fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_extent: f64) {
+    let (w, h) = (mask.w, mask.h);
+    let umin = t[0][0].min(t[1][0]).min(t[2][0]);
+    let umax = t[0][0].max(t[1][0]).max(t[2][0]);
+    let vmin = t[0][1].min(t[1][1]).min(t[2][1]);
+    let vmax = t[0][1].max(t[1][1]).max(t[2][1]);
+    if umax - umin > max_extent || vmax - vmin > max_extent {
+        return;
+    }
+    let (x0, x1) = (super::ceil(umin).max(0.0), super::floor(umax).min(w as f64 - 1.0));
+    let (y0, y1) = (super::ceil(vmin).max(0.0), super::floor(vmax).min(h as f64 - 1.0));
+    if x0 > x1 || y0 > y1 {
+        return;
+    }
+    let area =
+        (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
+    if area.abs() < 1e-12 {
+        return;
+    }
+    let sign = if area > 0.0 { 1.0 } else { -1.0 };
+    let inv_area = 1.0 / area;
+    let iz = [t[0][2], t[1][2], t[2][2]];
+    // Edge k runs from `a[k]` to `b[k]`: `(b - a).u * (py - a.v) - (px - a.u) * (b - a).v`.
+    let a = [t[1], t[2], t[0]];
+    let b = [t[2], t[0], t[1]];
+    let du = [b[0][0] - a[0][0], b[1][0] - a[1][0], b[2][0] - a[2][0]];
+    let dv = [b[0][1] - a[0][1], b[1][1] - a[1][1], b[2][1] - a[2][1]];
+    let (xa, xb) = (x0 as usize, x1 as usize);
+    let (wa, wb) = (xa / 64, xb / 64);
+    // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
+    let first = u64::MAX << (xa % 64);
+    let last = u64::MAX >> (63 - xb % 64);
+    let mut fragment = |y: usize, row: &[f64; 3], x: usize| {
+        let px = x as f64;
+        let e = [
+            row[0] - (px - a[0][0]) * dv[0],
+            row[1] - (px - a[1][0]) * dv[1],
+            row[2] - (px - a[2][0]) * dv[2],
+        ];
+        let covered = (e[0] * sign >= 0.0) & (e[1] * sign >= 0.0) & (e[2] * sign >= 0.0);
+        let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
+        if let Some(slot) = inv_buf.get_mut(y * w + x) {
+            *slot = slot.max(if covered { inv } else { 0.0 });
+        }
+    };
+    for y in y0 as usize..=y1 as usize {
+        let base = y * mask.words;
+        let word = |k: usize| mask.bits.get(base + k).copied().unwrap_or(0);
+        let mut m = if wa == wb { word(wa) & first & last } else { word(wa) & first };
+        if m == 0 && wa == wb {
+            continue;
+        }
+        let py = y as f64;
+        let row = [du[0] * (py - a[0][1]), du[1] * (py - a[1][1]), du[2] * (py - a[2][1])];
+        for k in wa..=wb {
+            if k > wa {
+                m = if k == wb { word(k) & last } else { word(k) };
+            }
+            while m != 0 {
+                let x = k * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                fragment(y, &row, x);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{
+        project_depth, project_points, raster, remove_hidden, surface_from_projection,
+    };
+    use super::*;
+    use geloc_core::{Intrinsics, WorldFromCam};
+    use nalgebra::Point3;
+
+    /// splitmix64 in [0, 1).
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+    }
+
+    /// A random screen triangle `(u, v, 1/z)`: general, on integer (pixel-centre) coordinates
+    /// so edges run through pixel centres, degenerate (collinear or repeated corners),
+    /// off-screen, huge, or with a non-finite corner.
+    fn triangle(r: &mut Rng, w: f64, h: f64) -> [[f64; 3]; 3] {
+        let kind = (r.next() * 7.0) as usize;
+        let corner = |r: &mut Rng| {
+            let (u, v) = (r.range(-3.0, w + 3.0), r.range(-3.0, h + 3.0));
+            [u, v, r.range(0.01, 2.0)]
+        };
+        let a = corner(r);
+        let mut t = [a, a, a];
+        let size = if kind == 4 { 200.0 } else { r.range(0.5, 9.0) };
+        for c in &mut t[1..] {
+            *c = [a[0] + r.range(-size, size), a[1] + r.range(-size, size), r.range(0.01, 2.0)];
+        }
+        match kind {
+            1 => {
+                for c in &mut t {
+                    c[0] = c[0].round();
+                    c[1] = c[1].round();
+                }
+            }
+            2 => {
+                // Collinear: the third corner on the line through the first two.
+                let s = r.range(-1.0, 2.0);
+                t[2][0] = t[0][0] + s * (t[1][0] - t[0][0]);
+                t[2][1] = t[0][1] + s * (t[1][1] - t[0][1]);
+            }
+            3 => t[2] = t[1],
+            5 => {
+                for c in &mut t {
+                    c[0] += w + 20.0;
+                }
+            }
+            6 => t[1][0] = f64::NAN,
+            _ => {}
+        }
+        t
+    }
+
+    #[test]
+    fn masked_raster_matches_the_plain_raster_at_masked_pixels() {
+        let mut r = Rng(7);
+        for (w, h) in [(64usize, 40usize), (100, 30), (130, 7), (5, 3)] {
+            let words = w.div_ceil(64);
+            let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
+            let mut drawn = 0;
+            for round in 0..20 {
+                let density = [0.05, 0.3, 1.0][round % 3];
+                let mut bits = vec![0u64; words * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        if r.next() < density {
+                            bits[y * words + x / 64] |= 1 << (x % 64);
+                        }
+                    }
+                }
+                let mask = Mask { bits: &bits, words, w, h };
+                let (mut plain, mut fast) = (vec![0.0; w * h], vec![0.0; w * h]);
+                for _ in 0..300 {
+                    let t = triangle(&mut r, w as f64, h as f64);
+                    raster(&mut plain, w, h, t, max_extent);
+                    raster_masked(&mut fast, &mask, t, max_extent);
+                }
+                for y in 0..h {
+                    for x in 0..w {
+                        let i = y * w + x;
+                        if bits[y * words + x / 64] >> (x % 64) & 1 == 1 {
+                            assert_eq!(plain[i].to_bits(), fast[i].to_bits(), "{w}x{h} ({x}, {y})");
+                            drawn += usize::from(plain[i] > 0.0);
+                        } else {
+                            assert_eq!(fast[i], 0.0, "unmasked pixel ({x}, {y}) written");
+                        }
+                    }
+                }
+            }
+            assert!(drawn > 20, "{w}x{h}: only {drawn} masked pixels covered");
+        }
+    }
+
+    /// A random lidar sweep in front of an identity camera: a bumpy wall with holes, some
+    /// returns pushed far back (depth discontinuities) or behind the camera, and a nearer
+    /// occluding patch; plus extra points, so some depths are hidden and some not.
+    fn scene(r: &mut Rng, gh: usize, gw: usize) -> (LidarPoints, Vec<Point3<f64>>) {
+        let mut points = Vec::new();
+        let mut cells = Vec::new();
+        for i in 0..gh {
+            for j in 0..gw {
+                let (s, t) = (j as f64 / gw as f64 - 0.5, i as f64 / gh as f64 - 0.5);
+                let mut z = 6.0 + 0.4 * (7.0 * s).sin() + r.range(-0.05, 0.05);
+                if (0.1..0.3).contains(&s) && (-0.2..0.1).contains(&t) {
+                    z = 3.0;
+                }
+                match (r.next() * 20.0) as usize {
+                    0 => {
+                        cells.push(None);
+                        continue;
+                    }
+                    1 => z = 15.0,
+                    2 => z = -1.0,
+                    _ => {}
+                }
+                let p = Point3::new(s * 1.6 * z.abs(), t * 1.2 * z.abs(), z);
+                cells.push(Some((points.len() as u32, p.coords.norm() as f32)));
+                points.push(p);
+            }
+        }
+        let grid = RangeGrid { height: gh, width: gw, cells };
+        let mut extra = points.clone();
+        for _ in 0..gh * gw {
+            let z = r.range(0.05, 20.0);
+            extra.push(Point3::new(r.range(-0.8, 0.8) * z, r.range(-0.6, 0.6) * z, z));
+        }
+        (LidarPoints { points, lasers_used: 1, with_pixel_pose: 0, grids: vec![grid] }, extra)
+    }
+
+    #[test]
+    fn fast_removal_equals_the_dense_reference() {
+        let mut r = Rng(11);
+        let mut scratch = HiddenScratch::default();
+        let pose = WorldFromCam::identity();
+        let mut total_removed = 0;
+        for (n, (w, h)) in
+            [(96, 64), (64, 48), (130, 70), (40, 30), (96, 64)].into_iter().enumerate()
+        {
+            let k = Intrinsics::new(
+                w as f64 * 0.6,
+                w as f64 * 0.6,
+                w as f64 / 2.0 - 0.5,
+                h as f64 / 2.0,
+            )
+            .unwrap();
+            let (lidar, extra) = scene(&mut r, 10 + 4 * n, 30 + 7 * n);
+            let proj = project_points(&lidar.points, &pose, &k, w, h);
+            let (depth, filled) = project_depth(&extra, &pose, &k, w, h);
+            assert!(filled > 0);
+            let mut plain = depth.clone();
+            let removed = remove_hidden(&mut plain, &surface_from_projection(&lidar, &proj));
+            let mut fast = depth.clone();
+            assert_eq!(remove_hidden_points(&mut fast, &lidar, &proj, &mut scratch), removed);
+            let bits = |d: &DepthMap| d.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&plain), "{w}x{h}");
+            total_removed += removed;
+            // A projection of another size removes nothing.
+            let other = project_points(&lidar.points, &pose, &k, w + 1, h);
+            assert_eq!(remove_hidden_points(&mut fast.clone(), &lidar, &other, &mut scratch), 0);
+        }
+        assert!(total_removed > 10, "the scenes hide too few points: {total_removed}");
+    }
+}
