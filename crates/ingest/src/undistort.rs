@@ -301,8 +301,8 @@ impl UndistortMap {
         }
         let mut out = vec![0u8; expected];
         match channels {
-            1 => self.remap_fixed::<1>(src, &mut out, |v| v),
-            3 => self.remap_fixed::<3>(src, &mut out, |v| v),
+            1 => self.remap_fixed::<1>(src, &mut out),
+            3 => self.remap_fixed::<3>(src, &mut out),
             _ => self.remap_general(src, channels, &mut out),
         }
         self.zero_outside(&mut out, channels);
@@ -325,12 +325,12 @@ impl UndistortMap {
         }
     }
 
-    /// [`UndistortMap::remap_u8`] for a channel count known at compile time, each value
-    /// passed through `post` (outside pixels are left to the caller). The four taps are two
+    /// [`UndistortMap::remap_u8`] for a channel count known at compile time (outside pixels
+    /// are left to the caller). The four taps are two
     /// pairs of adjacent pixels, read as two slices; only images narrower or lower than 2
     /// pixels take the checked path.
     #[inline(always)]
-    fn remap_fixed<const C: usize>(&self, src: &[u8], out: &mut [u8], post: impl Fn(u8) -> u8) {
+    fn remap_fixed<const C: usize>(&self, src: &[u8], out: &mut [u8]) {
         let row = C * self.width;
         for (px, &b) in out.chunks_exact_mut(C).zip(&self.bil) {
             let j = C * b.off as usize;
@@ -343,7 +343,7 @@ impl UndistortMap {
                         + wt[1] * at(j + dx, c)
                         + wt[2] * at(j + dy, c)
                         + wt[3] * at(j + dy + dx, c);
-                    *o = post(((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8);
+                    *o = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
                 }
                 continue;
             };
@@ -354,7 +354,7 @@ impl UndistortMap {
                     + wt[2] * u32::from(bot[c])
                     + wt[3] * u32::from(bot[c + C]);
                 // At most 255 * ONE^2 + HALF_SUM < 2^31; the result is at most 255.
-                px[c] = post(((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8);
+                px[c] = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
             }
         }
     }
@@ -367,7 +367,24 @@ impl UndistortMap {
             return Err(UndistortError::BufferSize { got: mask.len(), expected });
         }
         let mut m = vec![0u8; expected];
-        self.remap_fixed::<1>(mask, &mut m, |v| if v < 255 { 0 } else { 255 });
+        let w = self.width;
+        for (o, &b) in m.iter_mut().zip(&self.bil) {
+            let j = b.off as usize;
+            // Four valid taps give exactly 255 (the weights sum to ONE^2): no arithmetic.
+            if let (Some(&[t0, t1]), Some(&[b0, b1])) =
+                (mask.get(j..j + 2), mask.get(j + w..j + w + 2))
+            {
+                if t0 & t1 & b0 & b1 == 255 {
+                    *o = 255;
+                    continue;
+                }
+            }
+            let (j, dx, dy, wt) = self.taps(b);
+            let at = |p: usize| mask.get(p).copied().map_or(0, u32::from);
+            let v =
+                wt[0] * at(j) + wt[1] * at(j + dx) + wt[2] * at(j + dy) + wt[3] * at(j + dy + dx);
+            *o = if (v + HALF_SUM) >> (2 * FRAC_BITS) < 255 { 0 } else { 255 };
+        }
         self.zero_outside(&mut m, 1);
         Ok(m)
     }
