@@ -259,15 +259,16 @@ fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, m
         }
         let Some((lo, hi)) = covered_span(&edges, inv_area, y, u0, u1) else { continue };
         let Some(span) = row.get_mut(lo..=hi) else { continue };
-        // Branch-free (vectorisable): every pixel of the span is covered; `x` counts exactly.
-        let mut x = lo as f64;
-        for slot in span {
-            let b = bary(x, y);
+        // Branch-free (vectorisable): every pixel of the span is covered. `x` is the column
+        // converted from a u32 (exact; `w` fits: the band is addressable), not an f64 counter,
+        // so that the loop carries no floating-point dependency.
+        let Ok(lo32) = u32::try_from(lo) else { continue };
+        for (du, slot) in (0u32..).zip(span) {
+            let b = bary(f64::from(lo32 + du), y);
             let inv_z = b[0] * p0[2] + b[1] * p1[2] + b[2] * p2[2];
             // `slot >= 0`, so `inv_z > slot` implies `inv_z > 0`; NaN is never accepted.
             let cand = if inv_z >= min_inv_z { inv_z } else { 0.0 };
             *slot = slot.max(cand);
-            x += 1.0;
         }
     }
 }
