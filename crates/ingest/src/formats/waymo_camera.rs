@@ -138,22 +138,19 @@ pub fn project_points_into(
     let (wf, hf) = (w as f64, h as f64);
     proj.width = w;
     proj.height = h;
-    proj.uvi.clear();
-    proj.code.clear();
     proj.hits.clear();
-    proj.uvi.reserve(points.len());
-    proj.code.reserve(points.len());
-    for p in points {
+    // Every slot is written below; resizing only sets the length (no per-point capacity check).
+    proj.uvi.resize(points.len(), [0.0; 3]);
+    proj.code.resize(points.len(), OUT_BEHIND);
+    for ((p, uvi), code) in points.iter().zip(&mut proj.uvi).zip(&mut proj.code) {
         let q = cam_from_world.apply(p);
         if q.z > MIN_Z {
             let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
-            proj.uvi.push([u, v, 1.0 / q.z]);
-            proj.code.push(
-                (if u < 0.0 { OUT_LEFT } else { 0 })
-                    | (if u > wm { OUT_RIGHT } else { 0 })
-                    | (if v < 0.0 { OUT_TOP } else { 0 })
-                    | (if v > hm { OUT_BOTTOM } else { 0 }),
-            );
+            *uvi = [u, v, 1.0 / q.z];
+            *code = (if u < 0.0 { OUT_LEFT } else { 0 })
+                | (if u > wm { OUT_RIGHT } else { 0 })
+                | (if v < 0.0 { OUT_TOP } else { 0 })
+                | (if v > hm { OUT_BOTTOM } else { 0 });
             // The outcodes are of the pixel-centre rectangle; a point up to half a pixel
             // outside it still rounds into the image. `floor(a)` is in `[0, W)` exactly when
             // `a` is (NaN fails), and there it is `a` truncated.
@@ -162,8 +159,8 @@ pub fn project_points_into(
                 proj.hits.push((b as usize * w + a as usize, q.z as f32));
             }
         } else {
-            proj.uvi.push([0.0; 3]);
-            proj.code.push(OUT_BEHIND);
+            *uvi = [0.0; 3];
+            *code = OUT_BEHIND;
         }
     }
 }

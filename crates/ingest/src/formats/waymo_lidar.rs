@@ -185,7 +185,8 @@ pub fn frame_points(
             })
             .unzip();
         limits.check_items("lidar points", out.points.len() as u64 + (h * w) as u64)?;
-        out.points.reserve(h * w / 2);
+        // At most one point per cell (checked against the limits above): no reallocation.
+        out.points.reserve(h * w);
         let mut grid = RangeGrid { height: h, width: w, cells: vec![None; h * w] };
         let split = |m: Matrix4<f64>| -> (Matrix3<f64>, Vector3<f64>) {
             (m.fixed_view::<3, 3>(0, 0).into(), m.fixed_view::<3, 1>(0, 3).into())

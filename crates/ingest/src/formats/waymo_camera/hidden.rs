@@ -231,19 +231,51 @@ fn grid_triangles(
 }
 
 /// [`super::raster`] at the masked pixels of the triangle's bounding box only, with the same
-/// arithmetic per pixel (the row-constant products of the edge functions hoisted, which
-/// leaves every value as it is).
+/// values per pixel. Exactly the same, not just close: the row-constant products of the edge
+/// functions are hoisted (the same operations on the same operands), and the edge functions
+/// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and
+/// commutes with rounding, so the signed edge functions are `sign · e` bit for bit (up to the
+/// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
+/// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
+/// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
 fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_extent: f64) {
     let (w, h) = (mask.w, mask.h);
-    let umin = t[0][0].min(t[1][0]).min(t[2][0]);
-    let umax = t[0][0].max(t[1][0]).max(t[2][0]);
-    let vmin = t[0][1].min(t[1][1]).min(t[2][1]);
-    let vmax = t[0][1].max(t[1][1]).max(t[2][1]);
+    // A corner with a non-finite `u` or `v` draws nothing in the reference: an infinite one
+    // makes the bounding box fail its tests, a NaN one fails every pixel's coverage test
+    // (its edge functions are NaN). The sum below is non-finite for those, and also when it
+    // overflows (a coordinate beyond ~1e307: such a box is off the image or too large, so the
+    // triangle draws nothing either). With finite corners `f64::min`/`max` are plain compares.
+    let sum = t[0][0] + t[0][1] + t[1][0] + t[1][1] + t[2][0] + t[2][1];
+    if !sum.is_finite() {
+        return;
+    }
+    let min3 = |a: f64, b: f64, c: f64| {
+        let m = if b < a { b } else { a };
+        if c < m {
+            c
+        } else {
+            m
+        }
+    };
+    let max3 = |a: f64, b: f64, c: f64| {
+        let m = if b > a { b } else { a };
+        if c > m {
+            c
+        } else {
+            m
+        }
+    };
+    let (umin, umax) = (min3(t[0][0], t[1][0], t[2][0]), max3(t[0][0], t[1][0], t[2][0]));
+    let (vmin, vmax) = (min3(t[0][1], t[1][1], t[2][1]), max3(t[0][1], t[1][1], t[2][1]));
     if umax - umin > max_extent || vmax - vmin > max_extent {
         return;
     }
-    let (x0, x1) = (super::ceil(umin).max(0.0), super::floor(umax).min(w as f64 - 1.0));
-    let (y0, y1) = (super::ceil(vmin).max(0.0), super::floor(vmax).min(h as f64 - 1.0));
+    let clamp = |lo: f64, hi: f64, m: f64| {
+        let lo = if lo > 0.0 { lo } else { 0.0 };
+        (lo, if hi < m { hi } else { m })
+    };
+    let (x0, x1) = clamp(super::ceil(umin), super::floor(umax), w as f64 - 1.0);
+    let (y0, y1) = clamp(super::ceil(vmin), super::floor(vmax), h as f64 - 1.0);
     if x0 > x1 || y0 > y1 {
         return;
     }
@@ -253,48 +285,63 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
         return;
     }
     let sign = if area > 0.0 { 1.0 } else { -1.0 };
-    let inv_area = 1.0 / area;
+    let inv_area = (1.0 / area) * sign;
     let iz = [t[0][2], t[1][2], t[2][2]];
-    // Edge k runs from `a[k]` to `b[k]`: `(b - a).u * (py - a.v) - (px - a.u) * (b - a).v`.
+    // Edge k runs from `a[k]` to `b[k]`: `(b - a).u * (py - a.v) - (px - a.u) * (b - a).v`,
+    // times `sign`.
     let a = [t[1], t[2], t[0]];
     let b = [t[2], t[0], t[1]];
-    let du = [b[0][0] - a[0][0], b[1][0] - a[1][0], b[2][0] - a[2][0]];
-    let dv = [b[0][1] - a[0][1], b[1][1] - a[1][1], b[2][1] - a[2][1]];
+    let du = [b[0][0] - a[0][0], b[1][0] - a[1][0], b[2][0] - a[2][0]].map(|d| d * sign);
+    let dv = [b[0][1] - a[0][1], b[1][1] - a[1][1], b[2][1] - a[2][1]].map(|d| d * sign);
     let (xa, xb) = (x0 as usize, x1 as usize);
     let (wa, wb) = (xa / 64, xb / 64);
     // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
     let first = u64::MAX << (xa % 64);
     let last = u64::MAX >> (63 - xb % 64);
-    let mut fragment = |y: usize, row: &[f64; 3], x: usize| {
-        let px = x as f64;
-        let e = [
-            row[0] - (px - a[0][0]) * dv[0],
-            row[1] - (px - a[1][0]) * dv[1],
-            row[2] - (px - a[2][0]) * dv[2],
-        ];
-        let covered = (e[0] * sign >= 0.0) & (e[1] * sign >= 0.0) & (e[2] * sign >= 0.0);
-        let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
-        if let Some(slot) = inv_buf.get_mut(y * w + x) {
-            *slot = slot.max(if covered { inv } else { 0.0 });
-        }
-    };
-    for y in y0 as usize..=y1 as usize {
-        let base = y * mask.words;
-        let word = |k: usize| mask.bits.get(base + k).copied().unwrap_or(0);
-        let mut m = if wa == wb { word(wa) & first & last } else { word(wa) & first };
-        if m == 0 && wa == wb {
-            continue;
-        }
+    let mut row_pixels = |y: usize, mut m: u64, k: usize| {
         let py = y as f64;
         let row = [du[0] * (py - a[0][1]), du[1] * (py - a[1][1]), du[2] * (py - a[2][1])];
-        for k in wa..=wb {
-            if k > wa {
-                m = if k == wb { word(k) & last } else { word(k) };
+        while m != 0 {
+            let x = k * 64 + m.trailing_zeros() as usize;
+            m &= m - 1;
+            let px = x as f64;
+            let e = [
+                row[0] - (px - a[0][0]) * dv[0],
+                row[1] - (px - a[1][0]) * dv[1],
+                row[2] - (px - a[2][0]) * dv[2],
+            ];
+            let low = if e[1] < e[0] { e[1] } else { e[0] };
+            let low = if e[2] < low { e[2] } else { low };
+            let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
+            let v = if low >= 0.0 { inv } else { 0.0 };
+            if let Some(slot) = inv_buf.get_mut(y * w + x) {
+                let s = *slot;
+                *slot = if v > s { v } else { s };
             }
-            while m != 0 {
-                let x = k * 64 + m.trailing_zeros() as usize;
-                m &= m - 1;
-                fragment(y, &row, x);
+        }
+    };
+    let (y0, y1) = (y0 as usize, y1 as usize);
+    if wa == wb {
+        let sel = first & last;
+        for y in y0..=y1 {
+            let m = mask.bits.get(y * mask.words + wa).copied().unwrap_or(0) & sel;
+            if m != 0 {
+                row_pixels(y, m, wa);
+            }
+        }
+    } else {
+        for y in y0..=y1 {
+            for k in wa..=wb {
+                let mut m = mask.bits.get(y * mask.words + k).copied().unwrap_or(0);
+                if k == wa {
+                    m &= first;
+                }
+                if k == wb {
+                    m &= last;
+                }
+                if m != 0 {
+                    row_pixels(y, m, k);
+                }
             }
         }
     }
@@ -326,9 +373,10 @@ mod tests {
 
     /// A random screen triangle `(u, v, 1/z)`: general, on integer (pixel-centre) coordinates
     /// so edges run through pixel centres, degenerate (collinear or repeated corners),
-    /// off-screen, huge, or with a non-finite corner.
+    /// off-screen, huge (in pixels, or coordinates near `f64::MAX`), or with a NaN or
+    /// infinite corner.
     fn triangle(r: &mut Rng, w: f64, h: f64) -> [[f64; 3]; 3] {
-        let kind = (r.next() * 7.0) as usize;
+        let kind = (r.next() * 9.0) as usize;
         let corner = |r: &mut Rng| {
             let (u, v) = (r.range(-3.0, w + 3.0), r.range(-3.0, h + 3.0));
             [u, v, r.range(0.01, 2.0)]
@@ -359,6 +407,13 @@ mod tests {
                 }
             }
             6 => t[1][0] = f64::NAN,
+            // Overflowing and infinite coordinates.
+            7 => {
+                for c in &mut t {
+                    c[1] = 1.7e308 - c[1];
+                }
+            }
+            8 => t[2][1] = f64::NEG_INFINITY,
             _ => {}
         }
         t
@@ -392,7 +447,9 @@ mod tests {
                     for x in 0..w {
                         let i = y * w + x;
                         if bits[y * words + x / 64] >> (x % 64) & 1 == 1 {
-                            assert_eq!(plain[i].to_bits(), fast[i].to_bits(), "{w}x{h} ({x}, {y})");
+                            // Bit for bit, a signed zero counting as 0 (both are "no surface").
+                            let bits = |v: f64| if v == 0.0 { 0 } else { v.to_bits() };
+                            assert_eq!(bits(plain[i]), bits(fast[i]), "{w}x{h} ({x}, {y})");
                             drawn += usize::from(plain[i] > 0.0);
                         } else {
                             assert_eq!(fast[i], 0.0, "unmasked pixel ({x}, {y}) written");
