@@ -222,21 +222,24 @@ impl UndistortMap {
             outside: Vec::new(),
         };
         let half = 1u16 << FRAC_BITS;
+        // (Pixel indices are u32 and coordinates i32: a larger map samples nothing; the
+        // callers' allocation limits are far below that.)
+        let addressable = n < NO_SOURCE as usize && width.max(height) <= i32::MAX as usize;
         for v in 0..height {
             let b = (v as f64 - k.cy) / k.fy;
             for &a in &cols {
                 let (sx, sy) = source(a, b);
-                // (Pixel indices are u32: a map of 2^32 - 1 pixels or more samples nothing;
-                // the callers' allocation limits are far below that.)
-                if !(inside(sx, wm) && inside(sy, hm)) || n >= NO_SOURCE as usize {
+                if !(inside(sx, wm) && inside(sy, hm)) || !addressable {
                     map.push_outside();
                     continue;
                 }
                 // 0 <= s <= size - 1 here, so truncation is `floor` and the casts are exact;
                 // `s - floor(s)` is exact and scaling by a power of two too.
-                let (x0, y0) = (sx as usize, sy as usize);
-                let frac = |s: f64, i: usize| ((s - i as f64) * STORE_SCALE) as u16;
-                let (fx, fy) = (frac(sx, x0), frac(sy, y0));
+                // (Through i32, cheaper than a saturating cast to usize: sizes are checked.)
+                let (xi, yi) = (sx as i32, sy as i32);
+                let frac = |s: f64, i: i32| ((s - f64::from(i)) * STORE_SCALE) as i32 as u16;
+                let (fx, fy) = (frac(sx, xi), frac(sy, yi));
+                let (x0, y0) = (xi as usize, yi as usize);
                 // Nearest: `frac >= 1/2` is exact at 1/4096 px.
                 let nx = (x0 + usize::from(fx >= half)).min(width - 1);
                 let ny = (y0 + usize::from(fy >= half)).min(height - 1);
