@@ -342,3 +342,22 @@ fn fisheye_inverse_and_new_camera_matrix() {
     bad.fx = f64::NAN;
     assert!(pinhole_for_fisheye(&bad, 240, 160).is_err());
 }
+
+#[test]
+fn nearest_resize_takes_the_pixel_centre_aligned_source_pixel() {
+    use geloc_ingest::adapters::scannetpp::nearest_resize;
+    // Upsampling by integer and non-integer ratios (rows repeat), identity and downsampling.
+    for (s, d) in [((4, 3), (8, 6)), ((5, 3), (13, 8)), ((4, 3), (4, 3)), ((9, 7), (4, 3))] {
+        let ((sw, sh), (w, h)) = (s, d);
+        let src: Vec<f32> = (0..sw * sh).map(|i| i as f32 * 1.5 + 0.25).collect();
+        let out = nearest_resize(&src, s, d);
+        assert_eq!(out.len(), w * h);
+        for v in 0..h {
+            for u in 0..w {
+                let x = (((u as f64 + 0.5) * sw as f64 / w as f64).floor() as usize).min(sw - 1);
+                let y = (((v as f64 + 0.5) * sh as f64 / h as f64).floor() as usize).min(sh - 1);
+                assert_eq!(out[v * w + u].to_bits(), src[y * sw + x].to_bits(), "{s:?}->{d:?}");
+            }
+        }
+    }
+}

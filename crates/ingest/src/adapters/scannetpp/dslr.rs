@@ -173,10 +173,9 @@ impl<'a> DslrReader<'a> {
         };
         let mut z = render_depth(&mesh.vertices, &mesh.faces, &rc)
             .map_err(|e| Fault::new(&self.mesh_file, "bad_mesh", e))?;
+        // A select, not a conditional store: vectorised.
         for (d, &m) in z.iter_mut().zip(&mask_u) {
-            if m < 255 {
-                *d = 0.0;
-            }
+            *d = if m < 255 { 0.0 } else { *d };
         }
         let (depth, _) = DepthMap::from_f32(w as usize, h as usize, z)
             .map_err(|e| Fault::new(&img_path, "bad_depth", e))?;

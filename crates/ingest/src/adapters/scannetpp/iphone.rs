@@ -69,9 +69,16 @@ pub fn nearest_resize(src: &[f32], (sw, sh): (usize, usize), (w, h): (usize, usi
     let xs: Vec<usize> =
         (0..w).map(|u| (((u as f64 + 0.5) * sw as f64 / w as f64) as usize).min(sw - 1)).collect();
     let mut out = Vec::with_capacity(w * h);
+    let mut prev = None;
     for v in 0..h {
         let y = (((v as f64 + 0.5) * sh as f64 / h as f64) as usize).min(sh - 1);
-        out.extend(xs.iter().map(|&x| src[y * sw + x]));
+        if prev == Some(y) {
+            // The same source row as the row above (upsampling): copy that output row.
+            out.extend_from_within((v - 1) * w..v * w);
+        } else {
+            out.extend(xs.iter().map(|&x| src[y * sw + x]));
+        }
+        prev = Some(y);
     }
     out
 }
@@ -282,10 +289,9 @@ fn apply_iphone_mask(
         ));
     }
     let m = map.remap_nearest(&mask.data, 0).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
+    // A select, not a conditional store: vectorised.
     for (z, &v) in d.data_mut().iter_mut().zip(&m) {
-        if v < 255 {
-            *z = 0.0;
-        }
+        *z = if v < 255 { 0.0 } else { *z };
     }
     Ok(())
 }
