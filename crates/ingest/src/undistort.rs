@@ -214,23 +214,25 @@ impl UndistortMap {
         // The normalised x of every column, computed once (the same operations per pixel).
         let cols: Vec<f64> = (0..width).map(|u| (u as f64 - k.cx) / k.fx).collect();
         let n = width * height;
-        let mut map = Self {
-            width,
-            height,
-            bil: Vec::with_capacity(n),
-            near: Vec::with_capacity(n),
-            outside: Vec::new(),
-        };
+        // Outside pixels keep these: tap 0 (zeroed afterwards) and no nearest pixel.
+        let mut bil = vec![Bilinear { off: 0, qx: 0, qy: 0 }; n];
+        let mut near = vec![NO_SOURCE; n];
+        let mut outside: Vec<(u32, u32)> = Vec::new();
         let half = 1u16 << FRAC_BITS;
         // (Pixel indices are u32 and coordinates i32: a larger map samples nothing; the
         // callers' allocation limits are far below that.)
         let addressable = n < NO_SOURCE as usize && width.max(height) <= i32::MAX as usize;
-        for v in 0..height {
+        let rows = bil.chunks_exact_mut(width.max(1)).zip(near.chunks_exact_mut(width.max(1)));
+        for (v, (brow, nrow)) in rows.enumerate() {
             let b = (v as f64 - k.cy) / k.fy;
-            for &a in &cols {
+            for (u, ((bo, no), &a)) in brow.iter_mut().zip(nrow.iter_mut()).zip(&cols).enumerate() {
                 let (sx, sy) = source(a, b);
                 if !(inside(sx, wm) && inside(sy, hm)) || !addressable {
-                    map.push_outside();
+                    let i = (v * width + u) as u32;
+                    match outside.last_mut() {
+                        Some(run) if run.1 == i => run.1 = i + 1,
+                        _ => outside.push((i, i + 1)),
+                    }
                     continue;
                 }
                 // 0 <= s <= size - 1 here, so truncation is `floor` and the casts are exact;
@@ -243,7 +245,7 @@ impl UndistortMap {
                 // Nearest: `frac >= 1/2` is exact at 1/4096 px.
                 let nx = (x0 + usize::from(fx >= half)).min(width - 1);
                 let ny = (y0 + usize::from(fy >= half)).min(height - 1);
-                map.near.push((ny * width + nx) as u32);
+                *no = (ny * width + nx) as u32;
                 // Half-up round of the 1/4096 fraction to 1/2048: 0..=ONE; ONE only for a
                 // fraction above 1 - 1/4096, whose position is not on the last column / row.
                 let (mut qx, mut qy) = ((fx as u32 + 1) >> 1, (fy as u32 + 1) >> 1);
@@ -254,25 +256,10 @@ impl UndistortMap {
                 if ty + 1 == height && ty > 0 {
                     (ty, qy) = (ty - 1, ONE);
                 }
-                map.bil.push(Bilinear {
-                    off: (ty * width + tx) as u32,
-                    qx: qx as u16,
-                    qy: qy as u16,
-                });
+                *bo = Bilinear { off: (ty * width + tx) as u32, qx: qx as u16, qy: qy as u16 };
             }
         }
-        map
-    }
-
-    /// Appends an output pixel outside the source image.
-    fn push_outside(&mut self) {
-        let i = self.bil.len() as u32;
-        match self.outside.last_mut() {
-            Some(run) if run.1 == i => run.1 = i + 1,
-            _ => self.outside.push((i, i + 1)),
-        }
-        self.bil.push(Bilinear { off: 0, qx: 0, qy: 0 });
-        self.near.push(NO_SOURCE);
+        Self { width, height, bil, near, outside }
     }
 
     /// Sets the outside pixels of an output of `channels` values per pixel to 0.
