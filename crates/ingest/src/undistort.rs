@@ -227,7 +227,7 @@ impl UndistortMap {
             let b = (v as f64 - k.cy) / k.fy;
             for (u, ((bo, no), &a)) in brow.iter_mut().zip(nrow.iter_mut()).zip(&cols).enumerate() {
                 let (sx, sy) = source(a, b);
-                if !(inside(sx, wm) && inside(sy, hm)) || !addressable {
+                if !(inside(sx, wm) && inside(sy, hm) && addressable) {
                     let i = (v * width + u) as u32;
                     match outside.last_mut() {
                         Some(run) if run.1 == i => run.1 = i + 1,
