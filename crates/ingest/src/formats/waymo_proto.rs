@@ -365,9 +365,66 @@ pub fn decompress_matrix_float(
     limits: &Limits,
 ) -> Result<(Vec<usize>, Vec<f32>), ErrorKind> {
     let raw = inflate(bytes, limits)?;
-    let m = MatrixFloat::decode(raw.as_slice()).map_err(|e| ErrorKind::decode("protobuf", e))?;
-    let dims = checked_dims(m.shape.as_ref(), m.data.len(), limits)?;
-    Ok((dims, m.data))
+    let (data, shape) = decode_matrix_float(&raw)?;
+    let dims = checked_dims(shape.as_ref(), data.len(), limits)?;
+    Ok((dims, data))
+}
+
+/// `MatrixFloat::decode(raw)` as `(data, shape)`, the canonical encoding (see
+/// [`canonical_matrix_float`]) without prost's per-value loop: its packed floats are read
+/// four bytes at a time (the same values), its shape by prost. Any other layout, and any
+/// error, goes through prost, so the result is always prost's.
+fn decode_matrix_float(raw: &[u8]) -> Result<(Vec<f32>, Option<MatrixShape>), ErrorKind> {
+    if let Some((data, shape)) = canonical_matrix_float(raw) {
+        let shape = match shape.map(MatrixShape::decode) {
+            None => Some(None),
+            Some(Ok(s)) => Some(Some(s)),
+            Some(Err(_)) => None,
+        };
+        if let Some(shape) = shape {
+            let vals = data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+            return Ok((vals.collect(), shape));
+        }
+    }
+    let m = MatrixFloat::decode(raw).map_err(|e| ErrorKind::decode("protobuf", e))?;
+    Ok((m.data, m.shape))
+}
+
+/// The canonical encoding of a `MatrixFloat` (prost's and Waymo's writers): exactly one
+/// packed `data` field (key `0x0a`, a whole number of floats) and at most one `shape` field
+/// (key `0x12`), in either order, nothing else. Returns their payloads, or `None` for any
+/// other layout.
+fn canonical_matrix_float(raw: &[u8]) -> Option<(&[u8], Option<&[u8]>)> {
+    let (mut data, mut shape) = (None, None);
+    let mut rest = raw;
+    while !rest.is_empty() {
+        let key = varint(&mut rest)?;
+        if key != 0x0a && key != 0x12 {
+            return None;
+        }
+        let len = usize::try_from(varint(&mut rest)?).ok()?;
+        let body = rest.get(..len)?;
+        rest = rest.get(len..)?;
+        let slot = if key == 0x0a { &mut data } else { &mut shape };
+        if slot.replace(body).is_some() {
+            return None;
+        }
+    }
+    let data = data.filter(|d| d.len() % 4 == 0)?;
+    Some((data, shape))
+}
+
+/// A protobuf base-128 varint from the front of `b` (at most 10 bytes), advancing `b`.
+fn varint(b: &mut &[u8]) -> Option<u64> {
+    let mut v = 0u64;
+    for (i, &byte) in b.iter().enumerate().take(10) {
+        v |= u64::from(byte & 0x7f) << (7 * i);
+        if byte & 0x80 == 0 {
+            *b = b.get(i + 1..)?;
+            return Some(v);
+        }
+    }
+    None
 }
 
 /// Decompresses a zlib `MatrixInt32` (e.g. `camera_projection_compressed`).
@@ -415,6 +472,63 @@ mod tests {
             decompress_matrix_float(&z.finish().unwrap(), &tiny),
             Err(ErrorKind::TooLarge { .. })
         ));
+    }
+
+    #[test]
+    fn fast_matrix_decode_equals_prost() {
+        let m = MatrixFloat {
+            data: vec![1.5, -0.0, f32::NAN, f32::INFINITY, 3e-42, 7.0],
+            shape: Some(MatrixShape { dims: vec![2, 3, 1] }),
+        };
+        let canonical = m.encode_to_vec();
+        let packed = |v: &[f32]| -> Vec<u8> {
+            let mut b = vec![0x0a, (4 * v.len()) as u8];
+            b.extend(v.iter().flat_map(|f| f.to_le_bytes()));
+            b
+        };
+        let shape = |d: &[u8]| -> Vec<u8> {
+            let mut b = vec![0x12, (2 * d.len()) as u8];
+            b.extend(d.iter().flat_map(|&x| [0x08, x]));
+            b
+        };
+        let unpacked: Vec<u8> = m
+            .data
+            .iter()
+            .flat_map(|f| {
+                let mut r = vec![0x0d];
+                r.extend(f.to_le_bytes());
+                r
+            })
+            .collect();
+        let cases: Vec<Vec<u8>> = vec![
+            canonical.clone(),
+            [shape(&[2, 3, 1]), packed(&m.data)].concat(),
+            packed(&m.data),
+            [packed(&m.data[..2]), packed(&m.data[2..]), shape(&[6])].concat(),
+            [packed(&m.data), shape(&[2]), shape(&[3])].concat(),
+            [unpacked.clone(), shape(&[6])].concat(),
+            [packed(&m.data), vec![0x18, 0x05]].concat(),
+            vec![0x0a, 0x03, 0, 0, 0],
+            vec![0x0a, 0x09, 0, 0],
+            [packed(&m.data), vec![0x12, 0x02, 0x08]].concat(),
+            vec![],
+        ];
+        for (n, raw) in cases.iter().enumerate() {
+            let fast = decode_matrix_float(raw);
+            match MatrixFloat::decode(raw.as_slice()) {
+                Ok(p) => {
+                    let (data, shape) = fast.unwrap();
+                    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&data), bits(&p.data), "case {n}");
+                    assert_eq!(shape, p.shape, "case {n}");
+                }
+                Err(_) => assert!(matches!(fast, Err(ErrorKind::Decode { .. })), "case {n}"),
+            }
+        }
+        // The canonical layouts take the fast path.
+        assert!(canonical_matrix_float(&cases[0]).is_some());
+        assert!(canonical_matrix_float(&cases[1]).is_some());
+        assert!(canonical_matrix_float(&cases[4]).is_none());
     }
 
     #[test]

@@ -41,6 +41,25 @@ pub struct HiddenScratch {
     need: Vec<u64>,
     /// Outcodes of two range-image rows and the AND of each quad's four.
     codes: [Vec<u8>; 3],
+    /// Per tile of [`TILE`] x [`TILE`] pixels: an upper bound of the surface's `1/z` there.
+    tile_bound: Vec<f64>,
+    /// Per tile: whether it holds a pixel of `need`.
+    tile_need: Vec<bool>,
+    /// The triangles that pass the reference's culling: corners and clipped bounding box.
+    tris: Vec<Triangle>,
+}
+
+/// Tile side (pixels) of the per-tile bounds.
+const TILE: usize = 8;
+
+/// A triangle that [`super::raster`] would draw into: `(u, v, 1/z)` corners and its
+/// bounding box `[x0, x1, y0, y1]` (pixels, clipped to the image, inclusive).
+#[derive(Debug, Clone, Copy)]
+struct Triangle {
+    t: [[f64; 3]; 3],
+    bbox: [usize; 4],
+    /// An upper bound of every `1/z` it writes ([`setup`]).
+    bound: f64,
 }
 
 /// Zeroes the depths of `depth` hidden behind the lidar surface of `lidar` seen through
@@ -58,20 +77,53 @@ pub fn remove_hidden_points(
         return 0;
     }
     let words = w.div_ceil(64);
+    let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
+    let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
+    // Pass 1: the drawn triangles and, per tile, a bound of the `1/z` they can write there.
+    let HiddenScratch { codes, tile_bound, tris, .. } = &mut *scratch;
+    tile_bound.clear();
+    tile_bound.resize(tw * th, 0.0);
+    tris.clear();
+    for g in &lidar.grids {
+        grid_triangles(g, proj, codes, |t| {
+            let Some(tri) = setup(t, w, h, max_extent) else { return };
+            let (bound, [x0, x1, y0, y1]) = (tri.bound, tri.bbox);
+            for ty in y0 / TILE..=y1 / TILE {
+                for b in
+                    tile_bound.get_mut(ty * tw + x0 / TILE..=ty * tw + x1 / TILE).unwrap_or(&mut [])
+                {
+                    *b = if bound > *b { bound } else { *b };
+                }
+            }
+            tris.push(tri);
+        });
+    }
+    // Pass 2: only the depths the bounds leave undecided need the exact surface around them.
     mark_needed(depth.data(), w, h, scratch);
-    let HiddenScratch { inv, need, depth_bits, codes, .. } = scratch;
+    let HiddenScratch { inv, need, depth_bits, tile_need, tris, .. } = &mut *scratch;
     if inv.len() < w * h {
         inv.resize(w * h, 0.0);
     }
+    tile_need.clear();
+    tile_need.resize(tw * th, false);
     for_each_bit(need, words, w, |i| {
         if let Some(q) = inv.get_mut(i) {
             *q = 0.0;
         }
+        if let Some(t) = tile_need.get_mut((i / w / TILE) * tw + (i % w) / TILE) {
+            *t = true;
+        }
     });
-    let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
-    let mask = Mask { bits: need, words, w, h };
-    for g in &lidar.grids {
-        grid_triangles(g, proj, codes, |t| raster_masked(inv, &mask, t, max_extent));
+    let mask = Mask { bits: need, words, w };
+    for tri in tris.iter() {
+        let [x0, x1, y0, y1] = tri.bbox;
+        let touches = (y0 / TILE..=y1 / TILE).any(|ty| {
+            let row = tile_need.get(ty * tw + x0 / TILE..=ty * tw + x1 / TILE);
+            row.is_some_and(|r| r.contains(&true))
+        });
+        if touches {
+            draw(inv, &mask, tri);
+        }
     }
     let data = depth.data_mut();
     let mut removed = 0;
@@ -99,10 +151,12 @@ pub fn remove_hidden_points(
     removed
 }
 
-/// Fills `depth_bits` (pixels with a depth `> 0`) and `need` (those dilated by one pixel in
-/// x and y, clipped to the image).
+/// Fills `depth_bits` (pixels with a depth `> 0` that the tile bounds do not show visible,
+/// [`visible_by_bound`]) and `need` (those dilated by one pixel in x and y, clipped to the
+/// image).
 fn mark_needed(data: &[f32], w: usize, h: usize, s: &mut HiddenScratch) {
     let words = w.div_ceil(64);
+    let tw = w.div_ceil(TILE);
     for v in [&mut s.depth_bits, &mut s.wide, &mut s.need] {
         v.clear();
         v.resize(words * h, 0);
@@ -114,12 +168,23 @@ fn mark_needed(data: &[f32], w: usize, h: usize, s: &mut HiddenScratch) {
     };
     for (y, row) in data.chunks_exact(w).take(h).enumerate() {
         let bits = &mut s.depth_bits[y * words..(y + 1) * words];
-        for (b, chunk) in bits.iter_mut().zip(row.chunks(64)) {
+        let bounds = s.tile_bound.get((y / TILE) * tw..).unwrap_or(&[]);
+        for (n, (b, chunk)) in bits.iter_mut().zip(row.chunks(64)).enumerate() {
             let mut m = 0u64;
             for (k, &d) in chunk.iter().enumerate() {
                 m |= u64::from(d > 0.0) << k;
             }
-            *b = m;
+            let mut todo = 0u64;
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let x = n * 64 + k;
+                let bound = bounds.get(x / TILE).copied().unwrap_or(f64::INFINITY);
+                if !visible_by_bound(f64::from(chunk[k]), bound) {
+                    todo |= 1 << k;
+                }
+            }
+            *b = todo;
         }
         let wide = &mut s.wide[y * words..(y + 1) * words];
         for k in 0..words {
@@ -158,7 +223,6 @@ struct Mask<'a> {
     bits: &'a [u64],
     words: usize,
     w: usize,
-    h: usize,
 }
 
 /// Calls `f` with every surface triangle `(u, v, 1/z)` of one range image that
@@ -238,8 +302,7 @@ fn grid_triangles(
 /// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
 /// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
 /// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
-fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_extent: f64) {
-    let (w, h) = (mask.w, mask.h);
+fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Triangle> {
     // A corner with a non-finite `u` or `v` draws nothing in the reference: an infinite one
     // makes the bounding box fail its tests, a NaN one fails every pixel's coverage test
     // (its edge functions are NaN). The sum below is non-finite for those, and also when it
@@ -247,7 +310,7 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
     // triangle draws nothing either). With finite corners `f64::min`/`max` are plain compares.
     let sum = t[0][0] + t[0][1] + t[1][0] + t[1][1] + t[2][0] + t[2][1];
     if !sum.is_finite() {
-        return;
+        return None;
     }
     let min3 = |a: f64, b: f64, c: f64| {
         let m = if b < a { b } else { a };
@@ -268,7 +331,7 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
     let (umin, umax) = (min3(t[0][0], t[1][0], t[2][0]), max3(t[0][0], t[1][0], t[2][0]));
     let (vmin, vmax) = (min3(t[0][1], t[1][1], t[2][1]), max3(t[0][1], t[1][1], t[2][1]));
     if umax - umin > max_extent || vmax - vmin > max_extent {
-        return;
+        return None;
     }
     let clamp = |lo: f64, hi: f64, m: f64| {
         let lo = if lo > 0.0 { lo } else { 0.0 };
@@ -277,13 +340,60 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
     let (x0, x1) = clamp(super::ceil(umin), super::floor(umax), w as f64 - 1.0);
     let (y0, y1) = clamp(super::ceil(vmin), super::floor(vmax), h as f64 - 1.0);
     if x0 > x1 || y0 > y1 {
-        return;
+        return None;
     }
     let area =
         (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
     if area.abs() < 1e-12 {
-        return;
+        return None;
     }
+    // Where covered, the drawn value is `Σ b_k iz_k` with computed barycentrics `b_k >= 0`
+    // summing to 1 up to rounding: with every `|du|, |dv|, |px - u|, |py - v| <= e` (the
+    // box extent, plus 1 for its own rounding), each edge function is off by at most
+    // `4 e² ε` and the area by as much, so the value is at most
+    // `max iz · (1 + 16 e² ε / |area|) (1 + 6 ε)`; the bound below has a wide margin over
+    // that (and stays rigorous, if weak, for thin triangles).
+    let e = if umax - umin > vmax - vmin { umax - umin } else { vmax - vmin } + 1.0;
+    let top = max3(t[0][2], t[1][2], t[2][2]);
+    let bound = if !top.is_finite() || !t.iter().all(|c| c[2].is_finite()) {
+        f64::INFINITY
+    } else if top > 0.0 {
+        top * (1.0 + 64.0 * e * e * f64::EPSILON / area.abs() + 1e-9)
+    } else {
+        0.0
+    };
+    Some(Triangle { t, bbox: [x0 as usize, x1 as usize, y0 as usize, y1 as usize], bound })
+}
+
+/// Whether a depth `d` at a pixel whose surface `1/z` is at most `bound` is certainly not
+/// hidden: the reference's test with the smallest `1/z` of the neighbourhood, `q <= bound`,
+/// compares `d` with `g(q) = f64((1 / q) as f32) (1 + slack) + slack_m`, which is
+/// non-increasing in `q` (every step is a monotone rounding), so `d <= g(bound) <= g(q)`
+/// keeps the depth (and `bound <= 0` means no surface at all).
+fn visible_by_bound(d: f64, bound: f64) -> bool {
+    if bound > 0.0 {
+        let far = (1.0 / bound) as f32;
+        // The negation of the reference's `d > ...` (no NaN: `d > 0` and `far` is >= 0).
+        d <= f64::from(far) * (1.0 + VISIBILITY_SLACK) + VISIBILITY_SLACK_M
+    } else {
+        true
+    }
+}
+
+/// [`setup`] then [`draw`].
+#[cfg(test)]
+fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, h: usize, t: [[f64; 3]; 3], ext: f64) {
+    if let Some(tri) = setup(t, mask.w, h, ext) {
+        draw(inv_buf, mask, &tri);
+    }
+}
+
+/// Draws a [`setup`] triangle into the masked pixels of its bounding box.
+fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, tri: &Triangle) {
+    let (t, w) = (tri.t, mask.w);
+    let [xa, xb, y0, y1] = tri.bbox;
+    let area =
+        (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
     let sign = if area > 0.0 { 1.0 } else { -1.0 };
     let inv_area = (1.0 / area) * sign;
     let iz = [t[0][2], t[1][2], t[2][2]];
@@ -293,18 +403,19 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
     let b = [t[2], t[0], t[1]];
     let du = [b[0][0] - a[0][0], b[1][0] - a[1][0], b[2][0] - a[2][0]].map(|d| d * sign);
     let dv = [b[0][1] - a[0][1], b[1][1] - a[1][1], b[2][1] - a[2][1]].map(|d| d * sign);
-    let (xa, xb) = (x0 as usize, x1 as usize);
     let (wa, wb) = (xa / 64, xb / 64);
     // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
     let first = u64::MAX << (xa % 64);
     let last = u64::MAX >> (63 - xb % 64);
+    // Integer-to-float conversions go through `i64` (one instruction; exact below 2^53).
     let mut row_pixels = |y: usize, mut m: u64, k: usize| {
-        let py = y as f64;
+        let py = y as i64 as f64;
         let row = [du[0] * (py - a[0][1]), du[1] * (py - a[1][1]), du[2] * (py - a[2][1])];
+        let Some(out) = inv_buf.get_mut(y * w..(y + 1) * w) else { return };
         while m != 0 {
             let x = k * 64 + m.trailing_zeros() as usize;
             m &= m - 1;
-            let px = x as f64;
+            let px = x as i64 as f64;
             let e = [
                 row[0] - (px - a[0][0]) * dv[0],
                 row[1] - (px - a[1][0]) * dv[1],
@@ -314,13 +425,12 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, t: [[f64; 3]; 3], max_ext
             let low = if e[2] < low { e[2] } else { low };
             let inv = (e[0] * iz[0] + e[1] * iz[1] + e[2] * iz[2]) * inv_area;
             let v = if low >= 0.0 { inv } else { 0.0 };
-            if let Some(slot) = inv_buf.get_mut(y * w + x) {
+            if let Some(slot) = out.get_mut(x) {
                 let s = *slot;
                 *slot = if v > s { v } else { s };
             }
         }
     };
-    let (y0, y1) = (y0 as usize, y1 as usize);
     if wa == wb {
         let sel = first & last;
         for y in y0..=y1 {
@@ -436,12 +546,12 @@ mod tests {
                         }
                     }
                 }
-                let mask = Mask { bits: &bits, words, w, h };
+                let mask = Mask { bits: &bits, words, w };
                 let (mut plain, mut fast) = (vec![0.0; w * h], vec![0.0; w * h]);
                 for _ in 0..300 {
                     let t = triangle(&mut r, w as f64, h as f64);
                     raster(&mut plain, w, h, t, max_extent);
-                    raster_masked(&mut fast, &mask, t, max_extent);
+                    raster_masked(&mut fast, &mask, h, t, max_extent);
                 }
                 for y in 0..h {
                     for x in 0..w {
@@ -459,6 +569,36 @@ mod tests {
             }
             assert!(drawn > 20, "{w}x{h}: only {drawn} masked pixels covered");
         }
+    }
+
+    #[test]
+    fn triangle_bound_holds_for_every_drawn_value() {
+        let mut r = Rng(5);
+        let (w, h) = (48usize, 40usize);
+        let max_extent = 12.0;
+        let mut checked = 0;
+        for n in 0..20000 {
+            let mut t = triangle(&mut r, w as f64, h as f64);
+            if n % 3 == 0 {
+                // Nearly collinear: the third corner a hair off the line through the others.
+                let s = r.range(-0.5, 1.5);
+                t[2][0] = t[0][0] + s * (t[1][0] - t[0][0]);
+                t[2][1] = t[0][1] + s * (t[1][1] - t[0][1]) + r.range(-1e-9, 1e-9);
+            }
+            let Some(tri) = setup(t, w, h, max_extent) else { continue };
+            let mut buf = vec![0.0; w * h];
+            raster(&mut buf, w, h, t, max_extent);
+            let [x0, x1, y0, y1] = tri.bbox;
+            for (i, &v) in buf.iter().enumerate() {
+                let (x, y) = (i % w, i / w);
+                assert!(v <= tri.bound, "{t:?}: {v} > bound {}", tri.bound);
+                if v > 0.0 {
+                    assert!((x0..=x1).contains(&x) && (y0..=y1).contains(&y), "outside the box");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10000, "{checked}");
     }
 
     /// A random lidar sweep in front of an identity camera: a bumpy wall with holes, some
