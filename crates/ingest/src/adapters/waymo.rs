@@ -38,7 +38,8 @@
 //! stored as `has_depth = 0`); a malformed range image turns that frame's views into skips
 //! (`bad_range_image`). Lidar points occluded from the camera but seen from the roof (the
 //! lidar–camera parallax) are removed when they lie behind the lidar's own surface
-//! reconstructed from neighbouring returns ([`crate::formats::waymo_camera::remove_hidden`]);
+//! reconstructed from neighbouring returns ([`crate::formats::waymo_camera::remove_hidden`],
+//! computed by its exact fast path [`crate::formats::waymo_camera::remove_hidden_points`]);
 //! occluders too thin to form a surface patch are not caught. The range images' `camera_projection` channels are
 //! not used: they hold integer pixels of the *distorted*, rolling-shutter image, while the
 //! delivered image is the undistorted pinhole one.

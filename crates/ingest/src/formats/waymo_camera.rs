@@ -396,6 +396,59 @@ mod tests {
     }
 
     #[test]
+    fn projection_equals_the_plain_per_point_rule() {
+        use nalgebra::{Matrix3, Vector3};
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+        let m: Matrix3<f64> = *r.matrix();
+        let pose = WorldFromCam::from_rt(&m, &Vector3::new(5.0, -3.0, 1.5)).unwrap();
+        let k = Intrinsics::new(50.0, 52.0, 31.5, 23.5).unwrap();
+        let (w, h) = (64, 48);
+        // Camera-frame points: around the near plane (both sides, within rounding of it),
+        // in and out of the image, far, behind; then NaN and huge world points.
+        let mut cam = Vec::new();
+        let mut seed = 1u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in 0..4000 {
+            let z = match n % 4 {
+                0 => MIN_Z + (next() - 0.5) * 1e-15,
+                1 => MIN_Z + (next() - 0.5) * 1e-6,
+                2 => (next() - 0.5) * 200.0,
+                _ => next() * 1e4,
+            };
+            cam.push(Point3::new((next() - 0.5) * 3.0 * z.abs(), (next() - 0.5) * 2.0 * z, z));
+        }
+        let mut pts: Vec<Point3<f64>> = cam.iter().map(|p| pose.apply(p)).collect();
+        pts.push(Point3::new(f64::NAN, 0.0, 1.0));
+        pts.push(Point3::new(1e300, -1e300, 1e300));
+        pts.push(Point3::new(f64::INFINITY, 0.0, 0.0));
+        let proj = project_points(&pts, &pose, &k, w, h);
+        let inv = pose.inverse();
+        let mut hits = Vec::new();
+        let mut behind = 0;
+        for (i, p) in pts.iter().enumerate() {
+            let q = inv.apply(p);
+            if q.z > MIN_Z {
+                let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
+                let want = [u, v, 1.0 / q.z].map(f64::to_bits);
+                assert_eq!(proj.uvi[i].map(f64::to_bits), want, "point {i}");
+                let (a, b) = ((u + 0.5).floor(), (v + 0.5).floor());
+                if a >= 0.0 && b >= 0.0 && a < w as f64 && b < h as f64 {
+                    hits.push((b as usize * w + a as usize, q.z as f32));
+                }
+                assert_eq!(proj.code[i] & OUT_BEHIND, 0);
+            } else {
+                assert_eq!(proj.code[i], OUT_BEHIND, "point {i}");
+                behind += 1;
+            }
+        }
+        assert_eq!(proj.hits, hits);
+        assert!(behind > 1000 && hits.len() > 100, "{behind} {}", hits.len());
+    }
+
+    #[test]
     fn points_behind_the_lidar_surface_are_removed() {
         use crate::formats::waymo_lidar::RangeGrid;
         // A 3x3-return wall at z = 5 covering the image centre, one return far behind it.

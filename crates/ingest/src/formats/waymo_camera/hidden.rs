@@ -1,25 +1,32 @@
 //! The fast path of hidden-point removal: [`remove_hidden_points`] returns exactly what
 //! `remove_hidden(depth, &surface_from_projection(lidar, proj))` returns (same depth map,
-//! bit for bit, same count), computing the lidar surface only where it is read.
+//! bit for bit, same count), computing the lidar surface only where it can matter.
 //!
 //! Why it is the same:
-//! * [`super::remove_hidden`] reads the surface only in the 3x3 neighbourhood of pixels with
-//!   a depth (`> 0`; the image border clips the neighbourhood). Those pixels form a mask
-//!   (the depth pixels dilated by one pixel, kept as one bit per pixel, 64 to a word); the
-//!   surface is rasterised only at masked pixels, each with the arithmetic of
-//!   [`super::surface_from_projection`]'s rasteriser (same triangles, same edge functions,
-//!   same `1/z` interpolation, same `max`), so every masked pixel holds the same largest
-//!   `1/z`. The triangles are enumerated with the same culling rules (outcodes, range ratio,
-//!   bounding-box extent, degenerate area), which are pure predicates of each triangle.
+//! * The triangles are enumerated with the reference's culling rules (outcodes, range ratio,
+//!   bounding-box extent, degenerate area), which are pure predicates of each triangle, and
+//!   drawn with its arithmetic (same edge functions, same `1/z` interpolation, same `max`;
+//!   see [`draw`] for the two exact rewrites), so every pixel drawn holds the reference's
+//!   largest `1/z`.
 //! * The reference's surface value at a pixel is `(1 / q) as f32` (infinite where `q <= 0`,
-//!   no triangle), and a depth is tested against the *largest* surface value of its
-//!   neighbourhood. `(1 / q) as f32` is non-increasing in `q` (both roundings are monotone),
-//!   so that largest value is the one of the *smallest* `q` of the neighbourhood, and it is
-//!   infinite exactly when some neighbour has `q <= 0`. So only one division per depth pixel
-//!   is needed, and the test is the reference's.
+//!   no triangle), and a depth is tested against the *largest* surface value of its 3x3
+//!   neighbourhood (clipped by the image border). `(1 / q) as f32` is non-increasing in `q`
+//!   (both roundings are monotone), so that largest value is the one of the *smallest* `q` of
+//!   the neighbourhood, and it is infinite exactly when some neighbour has `q <= 0`. So one
+//!   division per depth pixel is needed, and the test is the reference's.
+//! * Pass 1 sets up every triangle once and keeps, per tile of [`TILE`]² pixels, the largest
+//!   of the upper bounds of the `1/z` the triangles touching the tile can write (its corners'
+//!   largest `1/z`, widened by a rigorous rounding margin, [`setup`]). A depth whose own
+//!   pixel's bound already keeps it ([`visible_by_bound`]: the test is monotone in `q`, and the
+//!   smallest `q` of the neighbourhood is at most the pixel's own) is left as it is: most
+//!   depths lie on the surface they helped build.
+//! * Pass 2 computes the exact surface only in the 3x3 neighbourhoods of the remaining
+//!   depths: those pixels form a mask (one bit per pixel, 64 to a word), triangles without a
+//!   masked pixel are skipped before set-up, and the others are drawn at masked pixels only.
 //!
-//! The `1/z` buffer and the masks live in a [`HiddenScratch`] reused from view to view: only
-//! masked pixels are reset, written and read, so no full-image buffer is cleared per view.
+//! The `1/z` buffer, the masks, bounds and triangles live in a [`HiddenScratch`] reused from
+//! view to view: only masked pixels are reset, written and read, so no full-image buffer is
+//! cleared per view.
 
 use geloc_core::DepthMap;
 
@@ -43,14 +50,12 @@ pub struct HiddenScratch {
     codes: [Vec<u8>; 3],
     /// Per tile of [`TILE`] x [`TILE`] pixels: an upper bound of the surface's `1/z` there.
     tile_bound: Vec<f64>,
-    /// Per tile: whether it holds a pixel of `need`.
-    tile_need: Vec<bool>,
     /// The triangles that pass the reference's culling: corners and clipped bounding box.
     tris: Vec<Triangle>,
 }
 
 /// Tile side (pixels) of the per-tile bounds.
-const TILE: usize = 8;
+const TILE: usize = 4;
 
 /// A triangle that [`super::raster`] would draw into: `(u, v, 1/z)` corners and its
 /// bounding box `[x0, x1, y0, y1]` (pixels, clipped to the image, inclusive).
@@ -100,30 +105,18 @@ pub fn remove_hidden_points(
     }
     // Pass 2: only the depths the bounds leave undecided need the exact surface around them.
     mark_needed(depth.data(), w, h, scratch);
-    let HiddenScratch { inv, need, depth_bits, tile_need, tris, .. } = &mut *scratch;
+    let HiddenScratch { inv, need, depth_bits, tris, .. } = &mut *scratch;
     if inv.len() < w * h {
         inv.resize(w * h, 0.0);
     }
-    tile_need.clear();
-    tile_need.resize(tw * th, false);
     for_each_bit(need, words, w, |i| {
         if let Some(q) = inv.get_mut(i) {
             *q = 0.0;
         }
-        if let Some(t) = tile_need.get_mut((i / w / TILE) * tw + (i % w) / TILE) {
-            *t = true;
-        }
     });
     let mask = Mask { bits: need, words, w };
     for tri in tris.iter() {
-        let [x0, x1, y0, y1] = tri.bbox;
-        let touches = (y0 / TILE..=y1 / TILE).any(|ty| {
-            let row = tile_need.get(ty * tw + x0 / TILE..=ty * tw + x1 / TILE);
-            row.is_some_and(|r| r.contains(&true))
-        });
-        if touches {
-            draw(inv, &mask, tri);
-        }
+        draw(inv, &mask, tri);
     }
     let data = depth.data_mut();
     let mut removed = 0;
@@ -170,6 +163,11 @@ fn mark_needed(data: &[f32], w: usize, h: usize, s: &mut HiddenScratch) {
         let bits = &mut s.depth_bits[y * words..(y + 1) * words];
         let bounds = s.tile_bound.get((y / TILE) * tw..).unwrap_or(&[]);
         for (n, (b, chunk)) in bits.iter_mut().zip(row.chunks(64)).enumerate() {
+            // Depths are sparse: skip runs of zeros (bit patterns ORed, which vectorises).
+            if chunk.iter().fold(0u32, |a, d| a | d.to_bits()) == 0 {
+                *b = 0;
+                continue;
+            }
             let mut m = 0u64;
             for (k, &d) in chunk.iter().enumerate() {
                 m |= u64::from(d > 0.0) << k;
@@ -294,14 +292,8 @@ fn grid_triangles(
     }
 }
 
-/// [`super::raster`] at the masked pixels of the triangle's bounding box only, with the same
-/// values per pixel. Exactly the same, not just close: the row-constant products of the edge
-/// functions are hoisted (the same operations on the same operands), and the edge functions
-/// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and
-/// commutes with rounding, so the signed edge functions are `sign · e` bit for bit (up to the
-/// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
-/// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
-/// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
+/// The culling of [`super::raster`] (a triangle it draws nothing of gives `None`), its
+/// clipped bounding box, and an upper bound of the `1/z` values it draws.
 fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Triangle> {
     // A corner with a non-finite `u` or `v` draws nothing in the reference: an infinite one
     // makes the bounding box fail its tests, a NaN one fails every pixel's coverage test
@@ -362,7 +354,9 @@ fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Triang
     } else {
         0.0
     };
-    Some(Triangle { t, bbox: [x0 as usize, x1 as usize, y0 as usize, y1 as usize], bound })
+    // The box is in `[0, W-1] x [0, H-1]`: through `i64` is the same integer, cheaper.
+    let ix = |v: f64| v as i64 as usize;
+    Some(Triangle { t, bbox: [ix(x0), ix(x1), ix(y0), ix(y1)], bound })
 }
 
 /// Whether a depth `d` at a pixel whose surface `1/z` is at most `bound` is certainly not
@@ -388,10 +382,33 @@ fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, h: usize, t: [[f64; 3]; 3
     }
 }
 
-/// Draws a [`setup`] triangle into the masked pixels of its bounding box.
+/// Draws a [`setup`] triangle: [`super::raster`] at the masked pixels of the triangle's bounding box only, with the same
+/// values per pixel. Exactly the same, not just close: the row-constant products of the edge
+/// functions are hoisted (the same operations on the same operands), and the edge functions
+/// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and
+/// commutes with rounding, so the signed edge functions are `sign · e` bit for bit (up to the
+/// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
+/// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
+/// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
 fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, tri: &Triangle) {
     let (t, w) = (tri.t, mask.w);
     let [xa, xb, y0, y1] = tri.bbox;
+    let (wa, wb) = (xa / 64, xb / 64);
+    // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
+    let first = u64::MAX << (xa % 64);
+    let last = u64::MAX >> (63 - xb % 64);
+    // Most triangles have no masked pixel at all: find out before any set-up.
+    let words = |y: usize| mask.bits.get(y * mask.words + wa..=y * mask.words + wb);
+    let masked = |y: usize| match words(y) {
+        Some([one]) => one & first & last != 0,
+        Some([lo, mid @ .., hi]) => {
+            lo & first != 0 || hi & last != 0 || mid.iter().any(|&m| m != 0)
+        }
+        _ => false,
+    };
+    if !(y0..=y1).any(masked) {
+        return;
+    }
     let area =
         (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
     let sign = if area > 0.0 { 1.0 } else { -1.0 };
@@ -403,10 +420,6 @@ fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, tri: &Triangle) {
     let b = [t[2], t[0], t[1]];
     let du = [b[0][0] - a[0][0], b[1][0] - a[1][0], b[2][0] - a[2][0]].map(|d| d * sign);
     let dv = [b[0][1] - a[0][1], b[1][1] - a[1][1], b[2][1] - a[2][1]].map(|d| d * sign);
-    let (wa, wb) = (xa / 64, xb / 64);
-    // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
-    let first = u64::MAX << (xa % 64);
-    let last = u64::MAX >> (63 - xb % 64);
     // Integer-to-float conversions go through `i64` (one instruction; exact below 2^53).
     let mut row_pixels = |y: usize, mut m: u64, k: usize| {
         let py = y as i64 as f64;
