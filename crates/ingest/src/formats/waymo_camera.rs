@@ -246,29 +246,42 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
                     continue;
                 }
                 let quad = [g.get(i, j), g.get(i, jn), g.get(i + 1, j), g.get(i + 1, jn)];
-                for tri in [[0, 1, 2], [1, 3, 2]] {
-                    let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
-                    if (tc[0] | tc[1] | tc[2]) & OUT_BEHIND != 0 || tc[0] & tc[1] & tc[2] != 0 {
-                        continue;
-                    }
-                    let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]])
-                    else {
-                        continue;
-                    };
-                    let (lo, hi) = (a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1));
-                    if hi > lo * SURFACE_RANGE_RATIO {
-                        continue;
-                    }
-                    // (u, v, 1/z) of a corner.
-                    let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
-                    if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
-                        raster(&mut inv_buf, w, h, [pa, pb, pc], max_extent);
-                    }
-                }
+                quad_triangles(cq, quad, proj, |t| raster(&mut inv_buf, w, h, t, max_extent));
             }
         }
     }
     inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { f32::INFINITY }).collect()
+}
+
+/// The surface triangles of one range-image quad (corners `(i, j)`, `(i, j+1)`, `(i+1, j)`,
+/// `(i+1, j+1)`: their outcodes `cq` and cells `quad`) as screen-space `(u, v, 1/z)`: the
+/// triangles `[0, 1, 2]` and `[1, 3, 2]` whose three corners have a point in front of the
+/// camera, are not all out beyond one side of the image, and whose ranges differ by at most
+/// [`SURFACE_RANGE_RATIO`]. Shared by the reference z-buffer and [`hidden`]'s fast path.
+pub(crate) fn quad_triangles(
+    cq: [u8; 4],
+    quad: [Option<(u32, f32)>; 4],
+    proj: &CameraProjection,
+    mut f: impl FnMut([[f64; 3]; 3]),
+) {
+    for tri in [[0, 1, 2], [1, 3, 2]] {
+        let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
+        if (tc[0] | tc[1] | tc[2]) & OUT_BEHIND != 0 || tc[0] & tc[1] & tc[2] != 0 {
+            continue;
+        }
+        let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]]) else {
+            continue;
+        };
+        let (lo, hi) = (a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1));
+        if hi > lo * SURFACE_RANGE_RATIO {
+            continue;
+        }
+        // (u, v, 1/z) of a corner.
+        let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
+        if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
+            f([pa, pb, pc]);
+        }
+    }
 }
 
 /// Rasterises one screen-space triangle `(u, v, 1/z)` into a buffer of the largest `1/z` per

@@ -30,9 +30,7 @@
 
 use geloc_core::DepthMap;
 
-use super::{
-    CameraProjection, OUT_BEHIND, SURFACE_RANGE_RATIO, VISIBILITY_SLACK, VISIBILITY_SLACK_M,
-};
+use super::{quad_triangles, CameraProjection, OUT_BEHIND, VISIBILITY_SLACK, VISIBILITY_SLACK_M};
 use crate::formats::waymo_lidar::{LidarPoints, RangeGrid};
 
 /// Buffers of [`remove_hidden_points`], kept between calls (any image size).
@@ -226,8 +224,9 @@ struct Mask<'a> {
 /// Calls `f` with every surface triangle `(u, v, 1/z)` of one range image that
 /// [`super::surface_from_projection`] rasterises (before its bounding-box tests), in its
 /// order: quads of neighbouring cells (columns wrapping around), two triangles each, culled by
-/// outcodes and [`SURFACE_RANGE_RATIO`]. The quads whose four corners share an outcode bit
-/// are found a row at a time (a byte-wise AND the compiler vectorises) and skipped in blocks.
+/// outcodes and [`super::SURFACE_RANGE_RATIO`] (the rule of [`quad_triangles`], which both
+/// use). The quads whose four corners share an outcode bit are found a row at a time (a
+/// byte-wise AND the compiler vectorises) and skipped in blocks.
 fn grid_triangles(
     g: &RangeGrid,
     proj: &CameraProjection,
@@ -269,24 +268,7 @@ fn grid_triangles(
                 let jn = if j + 1 == gw { 0 } else { j + 1 };
                 let cq = [c0[j], c0[jn], c1[j], c1[jn]];
                 let quad = [cell(i, j), cell(i, jn), cell(i + 1, j), cell(i + 1, jn)];
-                for tri in [[0, 1, 2], [1, 3, 2]] {
-                    let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
-                    if (tc[0] | tc[1] | tc[2]) & OUT_BEHIND != 0 || tc[0] & tc[1] & tc[2] != 0 {
-                        continue;
-                    }
-                    let (Some(a), Some(b), Some(c)) = (quad[tri[0]], quad[tri[1]], quad[tri[2]])
-                    else {
-                        continue;
-                    };
-                    let (lo, hi) = (a.1.min(b.1).min(c.1), a.1.max(b.1).max(c.1));
-                    if hi > lo * SURFACE_RANGE_RATIO {
-                        continue;
-                    }
-                    let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
-                    if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
-                        f([pa, pb, pc]);
-                    }
-                }
+                quad_triangles(cq, quad, proj, &mut f);
             }
         }
     }
