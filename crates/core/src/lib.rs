@@ -9,6 +9,7 @@
 //!   crops between buckets, applied exactly to K, depth and RGB.
 //! * [`metrics`]: relative-pose angular errors and AUC@5/10/20 (LoFTR / ReLoc3R).
 //! * [`partition`]: the scene partition of `--partition i/N` (xxh3 of `dataset/scene`).
+//! * [`simd`]: run-time dispatch of hot loops to an AVX2 + FMA build (same results).
 //!
 //! Conventions (everywhere after ingest): camera axes x right, y down, z forward;
 //! poses are `world_from_cam` (X_world = R X_cam + t); the centre of the top-left
@@ -22,6 +23,7 @@ pub mod grid;
 pub mod metrics;
 pub mod partition;
 pub mod resolution;
+pub mod simd;
 pub mod transform;
 
 pub use camera::Intrinsics;

@@ -137,9 +137,15 @@ pub fn render_depth(
         |(b, (band, bin))| {
             let r0 = b * BAND_ROWS;
             let r1 = (r0 + band.len() / w).min(h);
-            for &ti in bin {
-                raster_tri(&tris[ti as usize], band, r0, r1, w, min_inv_z);
-            }
+            // The span loops vectorise twice as wide with AVX2 (same results, bit for bit).
+            geloc_core::simd::dispatch(
+                #[inline(always)]
+                || {
+                    for &ti in bin {
+                        raster_tri(&tris[ti as usize], band, r0, r1, w, min_inv_z);
+                    }
+                },
+            );
         },
     );
     Ok(inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { 0.0 }).collect())
@@ -211,6 +217,7 @@ const MONOTONE_MAX_COORD: f64 = 1e30;
 
 /// Draws one triangle into rows `r0..r1` of a band (`band[(r - r0) * w + u]` holds the largest
 /// accepted `1/z`).
+#[inline(always)]
 fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, min_inv_z: f64) {
     let [p0, p1, p2] = &t.p;
     let area = edge(p0, p1, p2[0], p2[1]);
@@ -275,6 +282,7 @@ fn raster_tri(t: &ScreenTri, band: &mut [f64], r0: usize, r1: usize, w: usize, m
 
 /// The interval of `u0..=u1` on row `y` where every barycentric coordinate is
 /// `>= -EDGE_EPS`, found by bisection on each edge (each coordinate is monotone in `u`).
+#[inline(always)]
 fn covered_span(
     edges: &[(&[f64; 3], &[f64; 3]); 3],
     inv_area: f64,
