@@ -31,20 +31,27 @@ impl DepthMap {
         mut data: Vec<f32>,
     ) -> Result<(Self, Sanitized), CoreError> {
         check_len(width, height, data.len())?;
-        // Branch-free, with per-block u32 counters, so that the loop vectorises.
-        let mut s = Sanitized::default();
-        for block in data.chunks_mut(BLOCK) {
-            let (mut nf, mut ng) = (0u32, 0u32);
-            for v in block {
-                let finite = v.is_finite();
-                let neg = *v < 0.0; // false for NaN and -0
-                nf += u32::from(!finite);
-                ng += u32::from(finite & neg);
-                *v = if finite & !neg { *v } else { 0.0 };
-            }
-            s.non_finite += nf as usize;
-            s.negative += ng as usize;
-        }
+        // Branch-free, with per-block u32 counters, so that the loop vectorises (AVX2 where
+        // the CPU has it: `simd::dispatch`, same results).
+        let s = crate::simd::dispatch(
+            #[inline(always)]
+            || {
+                let mut s = Sanitized::default();
+                for block in data.chunks_mut(BLOCK) {
+                    let (mut nf, mut ng) = (0u32, 0u32);
+                    for v in block {
+                        let finite = v.is_finite();
+                        let neg = *v < 0.0; // false for NaN and -0
+                        nf += u32::from(!finite);
+                        ng += u32::from(finite & neg);
+                        *v = if finite & !neg { *v } else { 0.0 };
+                    }
+                    s.non_finite += nf as usize;
+                    s.negative += ng as usize;
+                }
+                s
+            },
+        );
         Ok((Self { width, height, data }, s))
     }
 
@@ -61,7 +68,10 @@ impl DepthMap {
                 "depth scale must be positive, got {scale}"
             )));
         }
-        let data = data.iter().map(|&d| (f64::from(d) * scale) as f32).collect();
+        let data = crate::simd::dispatch(
+            #[inline(always)]
+            || data.iter().map(|&d| (f64::from(d) * scale) as f32).collect(),
+        );
         Ok(Self { width, height, data })
     }
 
@@ -89,12 +99,22 @@ impl DepthMap {
                 if t.as_ref().is_none_or(|(k, _)| *k != key) {
                     *t = Some((key, f16_scale_table(scale_adjustment)));
                 }
-                t.as_ref().map(|(_, table)| f16_from_table(bits, table, &mut data))
+                t.as_ref().map(|(_, table)| {
+                    crate::simd::dispatch(
+                        #[inline(always)]
+                        || f16_from_table(bits, table, &mut data),
+                    )
+                })
             })
         } else {
             None
         };
-        let s = s.unwrap_or_else(|| f16_direct(bits, scale_adjustment, &mut data));
+        let s = s.unwrap_or_else(|| {
+            crate::simd::dispatch(
+                #[inline(always)]
+                || f16_direct(bits, scale_adjustment, &mut data),
+            )
+        });
         Ok((Self { width, height, data }, s))
     }
 
@@ -201,6 +221,7 @@ fn f16_scale_table(scale: f64) -> F16Table {
 
 /// Appends the table's values for `bits` to `out`; counts from the bit patterns (valid
 /// for [`F16_TABLE_SCALES`] only).
+#[inline(always)]
 fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> Sanitized {
     out.extend(bits.iter().map(|&b| table[usize::from(b)]));
     let (mut non_finite, mut negative) = (0usize, 0usize);
@@ -221,6 +242,7 @@ fn f16_from_table(bits: &[u16], table: &[f32; 1 << 16], out: &mut Vec<f32>) -> S
 /// Appends `f16(b) * scale` for `bits` to `out`: exact f16 -> f32 by integer arithmetic,
 /// the product in f64, the clean-up without branches (the same values and counts as the
 /// scalar path through [`DepthMap::from_f32`]; tested for all 65,536 bit patterns).
+#[inline(always)]
 fn f16_direct(bits: &[u16], scale: f64, out: &mut Vec<f32>) -> Sanitized {
     let (mut non_finite, mut negative) = (0usize, 0usize);
     for block in bits.chunks(BLOCK) {

@@ -11,7 +11,8 @@
 //!   untouched) and decoded only when the stored image differs from the source bytes (a
 //!   rotated or undistorted image), then encoded again in the stored encoding (PNG, or JPEG
 //!   at quality 95) at the stored size;
-//! * outputs: the stored depth of every view is zstd-compressed at the store's level.
+//! * outputs: the stored depth of every view is zstd-compressed at the store's level (one
+//!   reused context per thread, as the store writer does).
 //!
 //! With `--inputs FILE` (one absolute path per line: the files an ingest run opened, as
 //! scripts/bench_ingest.sh collects them with strace) only those files count as inputs, so
@@ -167,11 +168,22 @@ fn do_work(w: &Work, limits: &Limits) -> usize {
                 RgbEncoding::Jpeg => encode_jpeg(&img, 95).unwrap().len(),
             }
         }
-        Work::Depth(raw) => zstd::bulk::compress(raw, DEPTH_ZSTD_LEVEL).unwrap().len(),
+        Work::Depth(raw) => compress_depth(raw).len(),
         Work::DepthBin(p, frames) => {
             depth_bin::read_depth_bin(p, frames, limits).unwrap().frames.len()
         }
     }
+}
+
+/// `zstd::bulk::compress(raw, DEPTH_ZSTD_LEVEL)` through one context per thread, as the store
+/// writer compresses (geloc-shard keeps a context per thread; a fresh one per call would add
+/// its allocation and table clearing to the bound).
+fn compress_depth(raw: &[u8]) -> Vec<u8> {
+    thread_local! {
+        static CTX: std::cell::RefCell<zstd::bulk::Compressor<'static>> =
+            std::cell::RefCell::new(zstd::bulk::Compressor::new(DEPTH_ZSTD_LEVEL).unwrap());
+    }
+    CTX.with(|c| c.borrow_mut().compress(raw).unwrap())
 }
 
 /// CPU time (s) consumed so far by every live thread of this process (Linux

@@ -311,12 +311,25 @@ pub(crate) fn encode_fields<'r>(
     Ok(Encoded { dir, payloads, len })
 }
 
-/// `zstd::bulk::compress(raw, level)`; the frame of an empty value (e.g. the depth of a view
-/// without depth) is made once per level and copied, not compressed again with a new
-/// context of several MB.
+/// The bytes of `zstd::bulk::compress(raw, level)`, through one compression context per
+/// thread (kept between calls, re-made when the level changes): a fresh context costs a few
+/// MB of allocation, page faults and table clearing per call, a reused one is reset for each
+/// frame and gives the same bytes (zstd's output depends only on the data and the parameters;
+/// tested). The frame of an empty value (e.g. the depth of a view without depth) is made once
+/// per level and copied.
 fn zstd_compress(raw: &[u8], level: i32) -> std::io::Result<Vec<u8>> {
     if !raw.is_empty() {
-        return zstd::bulk::compress(raw, level);
+        return CCTX.with(|cell| {
+            // (A re-entrant call cannot happen; if it did, it would use a fresh context.)
+            let Ok(mut slot) = cell.try_borrow_mut() else {
+                return zstd::bulk::compress(raw, level);
+            };
+            let ctx = match &mut *slot {
+                Some((l, ctx)) if *l == level => ctx,
+                other => &mut other.insert((level, zstd::bulk::Compressor::new(level)?)).1,
+            };
+            ctx.compress(raw)
+        });
     }
     static EMPTY: std::sync::Mutex<Vec<(i32, Vec<u8>)>> = std::sync::Mutex::new(Vec::new());
     let mut frames = EMPTY.lock().unwrap_or_else(|p| p.into_inner());
@@ -326,6 +339,12 @@ fn zstd_compress(raw: &[u8], level: i32) -> std::io::Result<Vec<u8>> {
     let f = zstd::bulk::compress(&[], level)?;
     frames.push((level, f.clone()));
     Ok(f)
+}
+
+thread_local! {
+    /// This thread's zstd context and its level ([`zstd_compress`]).
+    static CCTX: std::cell::RefCell<Option<(i32, zstd::bulk::Compressor<'static>)>> =
+        const { std::cell::RefCell::new(None) };
 }
 
 /// Where one field lives inside a record.
@@ -387,6 +406,38 @@ pub(crate) fn parse_record(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A reused context gives the bytes of a fresh one, whatever it compressed before (large
+    /// and small inputs, compressible and not, level changes in between).
+    #[test]
+    fn reused_context_gives_the_bytes_of_a_fresh_one() {
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut noise = move |n: usize| -> Vec<u8> {
+            (0..n)
+                .map(|_| {
+                    s ^= s << 13;
+                    s ^= s >> 7;
+                    s ^= s << 17;
+                    (s >> 56) as u8
+                })
+                .collect()
+        };
+        let depth: Vec<u8> =
+            (0..300_000u32).flat_map(|i| ((i / 7) as f32 * 0.001).to_le_bytes()).collect();
+        let inputs =
+            [noise(2_000_000), depth.clone(), noise(17), b"ab".to_vec(), depth, noise(70_000)];
+        for level in [3, 3, 1, 3, 9] {
+            for raw in &inputs {
+                let want = zstd::bulk::compress(raw, level).unwrap();
+                assert_eq!(
+                    zstd_compress(raw, level).unwrap(),
+                    want,
+                    "level {level}, {} B",
+                    raw.len()
+                );
+            }
+        }
+    }
 
     #[test]
     fn empty_values_get_the_one_shot_frame_of_their_level() {

@@ -97,11 +97,18 @@ fn cached_view_encoder() -> Result<&'static RecordEncoder, EncodeError> {
 fn check_depth(data: &[f32]) -> Result<(), f32> {
     // On the bits: +0 and positive finite values are below +inf's pattern; -0 is allowed
     // (it is >= 0); every other pattern (NaN, infinities, negatives) is not.
-    let mut bad = 0u32;
-    for v in data {
-        let b = v.to_bits();
-        bad |= u32::from(!((b < 0x7f80_0000) | (b == 0x8000_0000)));
-    }
+    // (AVX2 where the CPU has it: `simd::dispatch`, the same result.)
+    let bad = geloc_core::simd::dispatch(
+        #[inline(always)]
+        || {
+            let mut bad = 0u32;
+            for v in data {
+                let b = v.to_bits();
+                bad |= u32::from(!((b < 0x7f80_0000) | (b == 0x8000_0000)));
+            }
+            bad
+        },
+    );
     if bad == 0 {
         Ok(())
     } else {
