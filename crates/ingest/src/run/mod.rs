@@ -19,7 +19,7 @@ use crate::adapter::{Adapter, AdapterError, SceneItem, SceneRef};
 use crate::ingest_log::{IngestLog, SkipEntry, SkipKind, INGEST_LOG_NAME};
 use crate::limits::Limits;
 use crate::manifest::{DatasetManifest, LoadedManifest, ManifestError};
-use crate::store::writer::{config_hash, encode_view, relative_source, write_atomic};
+use crate::store::writer::{config_hash, encode_view_owned, relative_source, write_atomic};
 use crate::store::{
     xxh3_hex, EncodedView, SkipTotals, StoreError, StoreMeta, StoreOptions, ViewStoreWriter,
     SHARD_PREFIX, STORE_FORMAT, VIEW_SCHEMA_NAME,
@@ -313,10 +313,14 @@ fn read_one(
                     counted += 1;
                     drop(v);
                 }
-                SceneItem::View(v) => match encode_view(&v, root, plan.store.rgb, &plan.params) {
-                    Ok(e) => views.push(e),
-                    Err(e) => skips.push(frame_skip(&v.frame_id, e.reason, &v.source, e.detail)),
-                },
+                SceneItem::View(v) => {
+                    match encode_view_owned(v, root, plan.store.rgb, &plan.params) {
+                        Ok(e) => views.push(e),
+                        Err((e, v)) => {
+                            skips.push(frame_skip(&v.frame_id, e.reason, &v.source, e.detail))
+                        }
+                    }
+                }
             }
             if strict && !skips.is_empty() {
                 ControlFlow::Break(())

@@ -26,7 +26,8 @@ pub mod writer;
 pub use reader::{SceneViews, ViewStoreReader};
 pub use rgb::{Rgb8, RgbEncoding, RgbPolicy};
 pub use writer::{
-    encode_view, EncodeError, EncodedView, ResumePoint, StoreOptions, ViewStoreWriter,
+    encode_view, encode_view_owned, EncodeError, EncodedView, ResumePoint, StoreOptions,
+    ViewStoreWriter,
 };
 
 /// Name of the shard schema of view records (changes when the record layout changes).

@@ -135,6 +135,30 @@ pub fn encode_view(
     policy: RgbPolicy,
     params: &serde_json::Value,
 ) -> Result<EncodedView, EncodeError> {
+    encode_view_with(view, Cow::Borrowed(&view.rgb.bytes), root, policy, params)
+}
+
+/// [`encode_view`] of a view that is not needed afterwards: its image bytes move into the
+/// record instead of being copied (a stored-as-is image is the largest value of most records).
+/// On error the view is returned without its image bytes, for the skip entry.
+pub fn encode_view_owned(
+    mut view: Box<RawView>,
+    root: &Path,
+    policy: RgbPolicy,
+    params: &serde_json::Value,
+) -> Result<EncodedView, (EncodeError, Box<RawView>)> {
+    let bytes = std::mem::take(&mut view.rgb.bytes);
+    encode_view_with(&view, Cow::Owned(bytes), root, policy, params).map_err(|e| (e, view))
+}
+
+/// [`encode_view`] with the view's image bytes given separately (`view.rgb.bytes` is not read).
+fn encode_view_with(
+    view: &RawView,
+    rgb_bytes: Cow<'_, [u8]>,
+    root: &Path,
+    policy: RgbPolicy,
+    params: &serde_json::Value,
+) -> Result<EncodedView, EncodeError> {
     if view.scene.is_empty() || view.frame_id.is_empty() {
         return Err(enc_err("empty_id", "scene and frame id must be non-empty".into()));
     }
@@ -143,7 +167,7 @@ pub fn encode_view(
         return Err(enc_err("key_too_long", format!("key is {} bytes", key.len())));
     }
     let (_, hw, hh) =
-        image_dimensions(&view.rgb.bytes).map_err(|e| enc_err("bad_image", e.to_string()))?;
+        image_dimensions(&rgb_bytes).map_err(|e| enc_err("bad_image", e.to_string()))?;
     if (hw, hh) != (view.width, view.height) {
         let d = format!("image is {hw}x{hh}, the view says {}x{}", view.width, view.height);
         return Err(enc_err("rgb_size_mismatch", d));
@@ -152,12 +176,12 @@ pub fn encode_view(
     let (rgb, enc, rgb_op) = match (policy, source_enc) {
         (RgbPolicy::JpegFromPng { quality }, RgbEncoding::Png) => {
             let max = u64::from(view.width) * u64::from(view.height);
-            let img = decode_rgb8(&view.rgb.bytes, RgbEncoding::Png, max)
+            let img = decode_rgb8(&rgb_bytes, RgbEncoding::Png, max)
                 .map_err(|d| enc_err("bad_image", d))?;
             let jpg = encode_jpeg(&img, quality).map_err(|d| enc_err("jpeg_encode", d))?;
             (Cow::Owned(jpg), RgbEncoding::Jpeg, format!("jpeg_q{quality}_from_png"))
         }
-        _ => (Cow::Borrowed(view.rgb.bytes.as_slice()), source_enc, "source".to_owned()),
+        _ => (rgb_bytes, source_enc, "source".to_owned()),
     };
     let (dshape, dbytes): ([u32; 2], Cow<'_, [u8]>) = match &view.depth {
         Some(d) => {
@@ -462,5 +486,53 @@ mod tests {
             let got = check_depth(&v).unwrap_err();
             assert!(got.to_bits() == bad.to_bits() || (bad.is_nan() && got.is_nan()), "{got}");
         }
+    }
+
+    /// A view whose image is a 6 x 4 PNG (stored as is, or re-encoded as JPEG).
+    fn png_view(width: u32) -> RawView {
+        let img = super::super::rgb::Rgb8 {
+            width: 6,
+            height: 4,
+            data: (0..72u8).map(|i| i.wrapping_mul(37)).collect(),
+        };
+        RawView {
+            dataset: "synthds",
+            scene: "s0".into(),
+            frame_id: "000001".into(),
+            rgb: crate::adapter::RgbImage {
+                bytes: super::super::rgb::encode_png(&img).unwrap(),
+                encoding: crate::formats::image_size::ImageEncoding::Png,
+            },
+            width,
+            height: 4,
+            depth: Some(geloc_core::DepthMap::from_f32(6, 4, vec![1.25; 24]).unwrap().0),
+            depth_source: DepthSource::Dataset,
+            intrinsics: geloc_core::Intrinsics { fx: 5.0, fy: 5.0, cx: 2.5, cy: 1.5 },
+            world_from_cam: geloc_core::WorldFromCam::identity(),
+            metric: true,
+            has_depth: true,
+            source: PathBuf::from("/r/s0/x.png"),
+        }
+    }
+
+    #[test]
+    fn owned_encoding_gives_the_bytes_of_the_borrowed_one() {
+        let params = serde_json::json!({"k": 1});
+        let root = Path::new("/r");
+        for policy in [RgbPolicy::Source, RgbPolicy::JpegFromPng { quality: 90 }] {
+            let v = png_view(6);
+            let want = encode_view(&v, root, policy, &params).unwrap();
+            let got = encode_view_owned(Box::new(v), root, policy, &params).unwrap();
+            assert_eq!(got.record.to_bytes(), want.record.to_bytes(), "{policy:?}");
+            assert_eq!(got.record.xxh3(), want.record.xxh3());
+            assert_eq!((got.scene, got.frame_id), (want.scene, want.frame_id));
+        }
+        // An error hands the view back (without its image) with the borrowed path's reason.
+        let bad = png_view(7);
+        let want = encode_view(&bad, root, RgbPolicy::Source, &params).unwrap_err();
+        let (e, v) =
+            encode_view_owned(Box::new(bad), root, RgbPolicy::Source, &params).unwrap_err();
+        assert_eq!((e.reason, v.frame_id.as_str()), (want.reason, "000001"));
+        assert_eq!(e.reason, "rgb_size_mismatch");
     }
 }
