@@ -246,7 +246,7 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
                     continue;
                 }
                 let quad = [g.get(i, j), g.get(i, jn), g.get(i + 1, j), g.get(i + 1, jn)];
-                quad_triangles(cq, quad, proj, |t| raster(&mut inv_buf, w, h, t, max_extent));
+                quad_triangles(cq, quad, proj, |_, t| raster(&mut inv_buf, w, h, t, max_extent));
             }
         }
     }
@@ -257,12 +257,14 @@ pub fn surface_from_projection(lidar: &LidarPoints, proj: &CameraProjection) -> 
 /// `(i+1, j+1)`: their outcodes `cq` and cells `quad`) as screen-space `(u, v, 1/z)`: the
 /// triangles `[0, 1, 2]` and `[1, 3, 2]` whose three corners have a point in front of the
 /// camera, are not all out beyond one side of the image, and whose ranges differ by at most
-/// [`SURFACE_RANGE_RATIO`]. Shared by the reference z-buffer and [`hidden`]'s fast path.
+/// [`SURFACE_RANGE_RATIO`]; `f` gets each triangle's three point indices and corners. Shared
+/// by the reference z-buffer and [`hidden`]'s fast path (inlined into both).
+#[inline(always)]
 pub(crate) fn quad_triangles(
     cq: [u8; 4],
     quad: [Option<(u32, f32)>; 4],
     proj: &CameraProjection,
-    mut f: impl FnMut([[f64; 3]; 3]),
+    mut f: impl FnMut([u32; 3], [[f64; 3]; 3]),
 ) {
     for tri in [[0, 1, 2], [1, 3, 2]] {
         let tc = [cq[tri[0]], cq[tri[1]], cq[tri[2]]];
@@ -279,7 +281,7 @@ pub(crate) fn quad_triangles(
         // (u, v, 1/z) of a corner.
         let get = |v: (u32, f32)| proj.uvi.get(v.0 as usize).copied();
         if let (Some(pa), Some(pb), Some(pc)) = (get(a), get(b), get(c)) {
-            f([pa, pb, pc]);
+            f([a.0, b.0, c.0], [pa, pb, pc]);
         }
     }
 }

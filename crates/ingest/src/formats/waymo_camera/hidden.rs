@@ -23,6 +23,10 @@
 //! * Pass 2 computes the exact surface only in the 3x3 neighbourhoods of the remaining
 //!   depths: those pixels form a mask (one bit per pixel, 64 to a word), triangles without a
 //!   masked pixel are skipped before set-up, and the others are drawn at masked pixels only.
+//!   Pass 1 keeps each drawn triangle as its three point indices and its box (28 bytes, not
+//!   its 72 bytes of corners): pass 2 reads the corners' `(u, v, 1/z)` again from the
+//!   projection only for triangles with a masked pixel (the same values, so the same result).
+//!   The enumeration, [`setup`] and the per-triangle work are inlined into one loop.
 //!
 //! The `1/z` buffer, the masks, bounds and triangles live in a [`HiddenScratch`] reused from
 //! view to view: only masked pixels are reset, written and read, so no full-image buffer is
@@ -55,14 +59,22 @@ pub struct HiddenScratch {
 /// Tile side (pixels) of the per-tile bounds.
 const TILE: usize = 4;
 
-/// A triangle that [`super::raster`] would draw into: `(u, v, 1/z)` corners and its
-/// bounding box `[x0, x1, y0, y1]` (pixels, clipped to the image, inclusive).
+/// What [`setup`] finds out about a triangle that [`super::raster`] would draw into: its
+/// bounding box `[x0, x1, y0, y1]` (pixels, clipped to the image, inclusive) and an upper
+/// bound of every `1/z` it writes.
+#[derive(Debug, Clone, Copy)]
+struct Setup {
+    bbox: [usize; 4],
+    bound: f64,
+}
+
+/// A triangle kept for pass 2: its corners' point indices (into the projection, whose
+/// `(u, v, 1/z)` are read again only if the triangle has a masked pixel) and its bounding box
+/// (as in [`Setup`]). 28 bytes instead of the 72 of its corners.
 #[derive(Debug, Clone, Copy)]
 struct Triangle {
-    t: [[f64; 3]; 3],
-    bbox: [usize; 4],
-    /// An upper bound of every `1/z` it writes ([`setup`]).
-    bound: f64,
+    idx: [u32; 3],
+    bbox: [u32; 4],
 }
 
 /// Zeroes the depths of `depth` hidden behind the lidar surface of `lidar` seen through
@@ -87,19 +99,29 @@ pub fn remove_hidden_points(
     tile_bound.clear();
     tile_bound.resize(tw * th, 0.0);
     tris.clear();
+    // The image fits the `u32` box coordinates (a depth map holds fewer than 2^32 pixels).
+    let (Ok(_), Ok(_)) = (u32::try_from(w), u32::try_from(h)) else { return 0 };
     for g in &lidar.grids {
-        grid_triangles(g, proj, codes, |t| {
-            let Some(tri) = setup(t, w, h, max_extent) else { return };
-            let (bound, [x0, x1, y0, y1]) = (tri.bound, tri.bbox);
-            for ty in y0 / TILE..=y1 / TILE {
-                for b in
-                    tile_bound.get_mut(ty * tw + x0 / TILE..=ty * tw + x1 / TILE).unwrap_or(&mut [])
-                {
-                    *b = if bound > *b { bound } else { *b };
+        grid_triangles(
+            g,
+            proj,
+            codes,
+            #[inline(always)]
+            |idx, t| {
+                let Some(Setup { bbox: [x0, x1, y0, y1], bound }) = setup(t, w, h, max_extent)
+                else {
+                    return;
+                };
+                for ty in y0 / TILE..=y1 / TILE {
+                    let row = tile_bound.get_mut(ty * tw + x0 / TILE..=ty * tw + x1 / TILE);
+                    for b in row.unwrap_or(&mut []) {
+                        *b = if bound > *b { bound } else { *b };
+                    }
                 }
-            }
-            tris.push(tri);
-        });
+                let bbox = [x0, x1, y0, y1].map(|v| v as u32);
+                tris.push(Triangle { idx, bbox });
+            },
+        );
     }
     // Pass 2: only the depths the bounds leave undecided need the exact surface around them.
     mark_needed(depth.data(), w, h, scratch);
@@ -114,7 +136,16 @@ pub fn remove_hidden_points(
     });
     let mask = Mask { bits: need, words, w };
     for tri in tris.iter() {
-        draw(inv, &mask, tri);
+        let bbox = tri.bbox.map(|v| v as usize);
+        if !any_masked(&mask, bbox) {
+            continue;
+        }
+        let corner = |i: u32| proj.uvi.get(i as usize).copied();
+        if let (Some(a), Some(b), Some(c)) =
+            (corner(tri.idx[0]), corner(tri.idx[1]), corner(tri.idx[2]))
+        {
+            draw(inv, &mask, bbox, [a, b, c]);
+        }
     }
     let data = depth.data_mut();
     let mut removed = 0;
@@ -221,17 +252,18 @@ struct Mask<'a> {
     w: usize,
 }
 
-/// Calls `f` with every surface triangle `(u, v, 1/z)` of one range image that
+/// Calls `f` with every surface triangle (point indices and `(u, v, 1/z)`) of one range image that
 /// [`super::surface_from_projection`] rasterises (before its bounding-box tests), in its
 /// order: quads of neighbouring cells (columns wrapping around), two triangles each, culled by
 /// outcodes and [`super::SURFACE_RANGE_RATIO`] (the rule of [`quad_triangles`], which both
 /// use). The quads whose four corners share an outcode bit are found a row at a time (a
 /// byte-wise AND the compiler vectorises) and skipped in blocks.
+#[inline(always)]
 fn grid_triangles(
     g: &RangeGrid,
     proj: &CameraProjection,
     codes: &mut [Vec<u8>; 3],
-    mut f: impl FnMut([[f64; 3]; 3]),
+    mut f: impl FnMut([u32; 3], [[f64; 3]; 3]),
 ) {
     let gw = g.width;
     if gw == 0 || g.height < 2 {
@@ -276,7 +308,8 @@ fn grid_triangles(
 
 /// The culling of [`super::raster`] (a triangle it draws nothing of gives `None`), its
 /// clipped bounding box, and an upper bound of the `1/z` values it draws.
-fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Triangle> {
+#[inline(always)]
+fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Setup> {
     // A corner with a non-finite `u` or `v` draws nothing in the reference: an infinite one
     // makes the bounding box fail its tests, a NaN one fails every pixel's coverage test
     // (its edge functions are NaN). The sum below is non-finite for those, and also when it
@@ -338,7 +371,7 @@ fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Option<Triang
     };
     // The box is in `[0, W-1] x [0, H-1]`: through `i64` is the same integer, cheaper.
     let ix = |v: f64| v as i64 as usize;
-    Some(Triangle { t, bbox: [ix(x0), ix(x1), ix(y0), ix(y1)], bound })
+    Some(Setup { bbox: [ix(x0), ix(x1), ix(y0), ix(y1)], bound })
 }
 
 /// Whether a depth `d` at a pixel whose surface `1/z` is at most `bound` is certainly not
@@ -359,27 +392,20 @@ fn visible_by_bound(d: f64, bound: f64) -> bool {
 /// [`setup`] then [`draw`].
 #[cfg(test)]
 fn raster_masked(inv_buf: &mut [f64], mask: &Mask<'_>, h: usize, t: [[f64; 3]; 3], ext: f64) {
-    if let Some(tri) = setup(t, mask.w, h, ext) {
-        draw(inv_buf, mask, &tri);
+    if let Some(s) = setup(t, mask.w, h, ext) {
+        if any_masked(mask, s.bbox) {
+            draw(inv_buf, mask, s.bbox, t);
+        }
     }
 }
 
-/// Draws a [`setup`] triangle: [`super::raster`] at the masked pixels of the triangle's bounding box only, with the same
-/// values per pixel. Exactly the same, not just close: the row-constant products of the edge
-/// functions are hoisted (the same operations on the same operands), and the edge functions
-/// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and
-/// commutes with rounding, so the signed edge functions are `sign · e` bit for bit (up to the
-/// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
-/// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
-/// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
-fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, tri: &Triangle) {
-    let (t, w) = (tri.t, mask.w);
-    let [xa, xb, y0, y1] = tri.bbox;
+/// Whether the bounding box `[x0, x1, y0, y1]` of a [`setup`] triangle holds a masked pixel
+/// (most triangles have none: found out before any set-up of [`draw`]).
+fn any_masked(mask: &Mask<'_>, bbox: [usize; 4]) -> bool {
+    let [xa, xb, y0, y1] = bbox;
     let (wa, wb) = (xa / 64, xb / 64);
-    // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
     let first = u64::MAX << (xa % 64);
     let last = u64::MAX >> (63 - xb % 64);
-    // Most triangles have no masked pixel at all: find out before any set-up.
     let words = |y: usize| mask.bits.get(y * mask.words + wa..=y * mask.words + wb);
     let masked = |y: usize| match words(y) {
         Some([one]) => one & first & last != 0,
@@ -388,9 +414,24 @@ fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, tri: &Triangle) {
         }
         _ => false,
     };
-    if !(y0..=y1).any(masked) {
-        return;
-    }
+    (y0..=y1).any(masked)
+}
+
+/// Draws a [`setup`] triangle `t` with bounding box `bbox`: [`super::raster`] at the masked pixels of the box only, with the same
+/// values per pixel. Exactly the same, not just close: the row-constant products of the edge
+/// functions are hoisted (the same operations on the same operands), and the edge functions
+/// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and
+/// commutes with rounding, so the signed edge functions are `sign · e` bit for bit (up to the
+/// sign of a zero, which the `>= 0` coverage test does not see), and `(Σ sign·e_i · iz_i) ·
+/// (sign / area)` is `(Σ e_i · iz_i) / area`'s value; where covered, `1/z` is finite and
+/// `>= 0`, so `max` is a plain compare (a zero stays "no surface").
+fn draw(inv_buf: &mut [f64], mask: &Mask<'_>, bbox: [usize; 4], t: [[f64; 3]; 3]) {
+    let w = mask.w;
+    let [xa, xb, y0, y1] = bbox;
+    let (wa, wb) = (xa / 64, xb / 64);
+    // The bits of `xa..=xb` in the words `wa` and `wb` (the same word when `wa == wb`).
+    let first = u64::MAX << (xa % 64);
+    let last = u64::MAX >> (63 - xb % 64);
     let area =
         (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
     let sign = if area > 0.0 { 1.0 } else { -1.0 };
