@@ -315,6 +315,22 @@ fn zero_unkept(depth: &mut [f32], mask: &[u8], keep: impl Fn(u8) -> bool) {
     let table: [bool; 256] = std::array::from_fn(|i| keep(i as u8));
     let threshold = table.iter().position(|&k| k).unwrap_or(256);
     let bits = |z: f32, k: bool| f32::from_bits(z.to_bits() & 0u32.wrapping_sub(u32::from(k)));
+    // AVX2 where the CPU has it (`simd::dispatch`, the same result).
+    geloc_core::simd::dispatch(
+        #[inline(always)]
+        || zero_unkept_pass(depth, mask, &table, threshold, bits),
+    );
+}
+
+/// The pass of [`zero_unkept`].
+#[inline(always)]
+fn zero_unkept_pass(
+    depth: &mut [f32],
+    mask: &[u8],
+    table: &[bool; 256],
+    threshold: usize,
+    bits: impl Fn(f32, bool) -> f32,
+) {
     if threshold == 256 {
         // Nothing is kept.
         for (z, _) in depth.iter_mut().zip(mask) {
