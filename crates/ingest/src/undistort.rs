@@ -65,8 +65,14 @@
 //! bytes per pixel: the bilinear sample (top-left tap and the fractions rounded to 1/2048,
 //! from the position's fractional parts in 1/4096 px, truncated) and the exact nearest pixel
 //! (`frac >= 1/2` is exact at 1/4096 px), plus the runs of output pixels outside the source.
-//! Resampling is one branch-free pass over the samples (the four taps are two pairs of
-//! adjacent source pixels, all inside the image) followed by zeroing the outside runs.
+//! Resampling runs in blocks of 64 output pixels (images of at least 2 x 2): the taps of a
+//! block (two pairs of adjacent source pixels per output pixel, all inside the image) are
+//! copied into planes, two 32-bit words per pair for RGB, and the weighted sums run over the
+//! planes in branch-free loops that the compiler vectorises (AVX2 through
+//! `geloc_core::simd::dispatch`; integer arithmetic, so the result does not depend on the
+//! path); then the outside runs are zeroed. [`UndistortMap::remap_rgb_and_mask`] resamples
+//! an RGB image and its DSLR mask in the same pass. Smaller images take a checked per-tap
+//! loop with the same arithmetic.
 //!
 //! The output has the input's size.
 
@@ -290,16 +296,46 @@ impl UndistortMap {
             return Err(UndistortError::BufferSize { got: src.len(), expected });
         }
         let mut out = vec![0u8; expected];
-        match channels {
-            1 => self.remap_fixed::<1>(src, &mut out),
-            3 => self.remap_fixed::<3>(src, &mut out),
-            _ => self.remap_general(src, channels, &mut out),
+        let fast = match channels {
+            1 => self.remap_blocks::<1, false>(src, &mut out, &[], &mut []),
+            3 => self.remap_blocks::<3, false>(src, &mut out, &[], &mut []),
+            _ => false,
+        };
+        if !fast {
+            self.remap_general(src, channels, &mut out);
         }
         self.zero_outside(&mut out, channels);
         Ok(out)
     }
 
-    /// [`UndistortMap::remap_u8`] for any channel count, every tap checked.
+    /// [`UndistortMap::remap_u8`] of an RGB image (3 channels) and
+    /// [`UndistortMap::remap_mask`] of its mask in one pass over the map (the same result as
+    /// the two calls).
+    pub fn remap_rgb_and_mask(
+        &self,
+        rgb: &[u8],
+        mask: &[u8],
+    ) -> Result<(Vec<u8>, Vec<u8>), UndistortError> {
+        let n = self.width * self.height;
+        if rgb.len() != 3 * n {
+            return Err(UndistortError::BufferSize { got: rgb.len(), expected: 3 * n });
+        }
+        if mask.len() != n {
+            return Err(UndistortError::BufferSize { got: mask.len(), expected: n });
+        }
+        let (mut out, mut m) = (vec![0u8; 3 * n], vec![0u8; n]);
+        if !self.remap_blocks::<3, true>(rgb, &mut out, mask, &mut m) {
+            self.remap_general(rgb, 3, &mut out);
+            self.remap_general(mask, 1, &mut m);
+            threshold_mask(&mut m);
+        }
+        self.zero_outside(&mut out, 3);
+        self.zero_outside(&mut m, 1);
+        Ok((out, m))
+    }
+
+    /// [`UndistortMap::remap_u8`] for any channel count, every tap checked (images narrower
+    /// or lower than 2 pixels, other channel counts).
     fn remap_general(&self, src: &[u8], channels: usize, out: &mut [u8]) {
         if channels == 0 {
             return;
@@ -315,67 +351,96 @@ impl UndistortMap {
         }
     }
 
-    /// [`UndistortMap::remap_u8`] for a channel count known at compile time (outside pixels
-    /// are left to the caller). The four taps are two
-    /// pairs of adjacent pixels, read as two slices; only images narrower or lower than 2
-    /// pixels take the checked path.
-    #[inline(always)]
-    fn remap_fixed<const C: usize>(&self, src: &[u8], out: &mut [u8]) {
-        let row = C * self.width;
-        for (px, &b) in out.chunks_exact_mut(C).zip(&self.bil) {
-            let j = C * b.off as usize;
-            let (Some(top), Some(bot)) = (src.get(j..j + 2 * C), src.get(j + row..j + row + 2 * C))
-            else {
-                let (j, dx, dy, wt) = self.taps(b);
-                let at = |p: usize, c: usize| src.get(p * C + c).copied().map_or(0, u32::from);
-                for (c, o) in px.iter_mut().enumerate() {
-                    let v = wt[0] * at(j, c)
-                        + wt[1] * at(j + dx, c)
-                        + wt[2] * at(j + dy, c)
-                        + wt[3] * at(j + dy + dx, c);
-                    *o = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
-                }
-                continue;
-            };
-            let wt = weights(u32::from(b.qx), u32::from(b.qy));
-            for c in 0..C {
-                let v = wt[0] * u32::from(top[c])
-                    + wt[1] * u32::from(top[c + C])
-                    + wt[2] * u32::from(bot[c])
-                    + wt[3] * u32::from(bot[c + C]);
-                // At most 255 * ONE^2 + HALF_SUM < 2^31; the result is at most 255.
-                px[c] = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
-            }
+    /// The block path of [`UndistortMap::remap_u8`] for `C` channels (and, with `mask`, of
+    /// [`UndistortMap::remap_mask`] in the same pass; outside pixels are left to the caller):
+    /// per [`BLOCK`] output pixels, the four taps of every channel are copied into planes
+    /// (scalar: the taps are two pairs of adjacent source pixels, all inside the image), and
+    /// the weighted sums run over the planes, a branch-free loop that the compiler vectorises
+    /// (eight pixels per AVX2 instruction through [`geloc_core::simd::dispatch`]). `false`
+    /// (nothing written) for images narrower or lower than 2 pixels, whose taps are not all
+    /// inside.
+    fn remap_blocks<const C: usize, const M: bool>(
+        &self,
+        src: &[u8],
+        out: &mut [u8],
+        mask: &[u8],
+        mask_out: &mut [u8],
+    ) -> bool {
+        let (w, h) = (self.width, self.height);
+        let n = w * h;
+        let row = C * w;
+        if w < 2 || h < 2 || !(C == 1 || C == 3) || src.len() != C * n || out.len() != C * n {
+            return false;
         }
+        if M && (mask.len() != n || mask_out.len() != n) {
+            return false;
+        }
+        // With the image at least 2 x 2, every stored tap satisfies `off + w + 1 < n`, so
+        // these clamps never change an offset; they only let each copy need no other check.
+        let (Some(lim), Some(mlim)) = ((C * n).checked_sub(row + 2 * C), n.checked_sub(w + 2))
+        else {
+            return false;
+        };
+        // The sources of the top and the bottom taps, cut so that an offset `<= lim` (`mlim`)
+        // has its 2 C (2) bytes in both.
+        let (Some(top), Some(bot)) = (src.get(..lim + 2 * C), src.get(row..row + lim + 2 * C))
+        else {
+            return false;
+        };
+        let (mtop, mbot) = if M {
+            match (mask.get(..mlim + 2), mask.get(w..w + mlim + 2)) {
+                (Some(t), Some(b)) => (t, b),
+                _ => return false,
+            }
+        } else {
+            (&[][..], &[][..])
+        };
+        geloc_core::simd::dispatch(
+            #[inline(always)]
+            || {
+                let mut st = Stage::default();
+                let out_blocks = out.chunks_mut(BLOCK * C);
+                let mut mask_blocks = mask_out.chunks_mut(BLOCK);
+                for (bils, o) in self.bil.chunks(BLOCK).zip(out_blocks) {
+                    for (k, b) in (0..BLOCK).zip(bils) {
+                        st.q[0][k] = u32::from(b.qx);
+                        st.q[1][k] = u32::from(b.qy);
+                        let j = (C * b.off as usize).min(lim);
+                        let (t, d) = (top.get(j..j + 2 * C), bot.get(j..j + 2 * C));
+                        if let (Some(t), Some(d)) = (t, d) {
+                            [st.tl[k], st.tr[k]] = tap_words(t);
+                            [st.bl[k], st.br[k]] = tap_words(d);
+                        }
+                        if M {
+                            let j = (b.off as usize).min(mlim);
+                            if let (Some(t), Some(d)) = (mtop.get(j..j + 2), mbot.get(j..j + 2)) {
+                                [st.ml[k], st.mr[k]] = tap_words(t);
+                                [st.mbl[k], st.mbr[k]] = tap_words(d);
+                            }
+                        }
+                    }
+                    st.blend_block::<C>(M);
+                    for (k, px) in (0..BLOCK).zip(o.chunks_exact_mut(C)) {
+                        for (c, v) in px.iter_mut().enumerate() {
+                            *v = st.res[c][k];
+                        }
+                    }
+                    if let Some(mo) = mask_blocks.next().filter(|_| M) {
+                        for (o, &v) in mo.iter_mut().zip(&st.res[3]) {
+                            *o = if v < 255 { 0 } else { 255 };
+                        }
+                    }
+                }
+            },
+        );
+        true
     }
 
     /// Resamples an anonymisation mask: 255 where valid, 0 where any anonymised weight
     /// survives the rounding, and 0 outside the source image.
     pub fn remap_mask(&self, mask: &[u8]) -> Result<Vec<u8>, UndistortError> {
-        let expected = self.width * self.height;
-        if mask.len() != expected {
-            return Err(UndistortError::BufferSize { got: mask.len(), expected });
-        }
-        let mut m = vec![0u8; expected];
-        let w = self.width;
-        for (o, &b) in m.iter_mut().zip(&self.bil) {
-            let j = b.off as usize;
-            // Four valid taps give exactly 255 (the weights sum to ONE^2): no arithmetic.
-            if let (Some(&[t0, t1]), Some(&[b0, b1])) =
-                (mask.get(j..j + 2), mask.get(j + w..j + w + 2))
-            {
-                if t0 & t1 & b0 & b1 == 255 {
-                    *o = 255;
-                    continue;
-                }
-            }
-            let (j, dx, dy, wt) = self.taps(b);
-            let at = |p: usize| mask.get(p).copied().map_or(0, u32::from);
-            let v =
-                wt[0] * at(j) + wt[1] * at(j + dx) + wt[2] * at(j + dy) + wt[3] * at(j + dy + dx);
-            *o = if (v + HALF_SUM) >> (2 * FRAC_BITS) < 255 { 0 } else { 255 };
-        }
-        self.zero_outside(&mut m, 1);
+        let mut m = self.remap_u8(mask, 1)?;
+        threshold_mask(&mut m);
         Ok(m)
     }
 
@@ -394,6 +459,125 @@ impl UndistortMap {
         }
         // `NO_SOURCE` is never a valid index (the map has fewer than 2^32 - 1 pixels).
         Ok(self.near.iter().map(|&j| src.get(j as usize).copied().unwrap_or(outside)).collect())
+    }
+}
+
+/// Output pixels per block of [`UndistortMap::remap_u8`]'s block path.
+const BLOCK: usize = 64;
+
+/// One block of the block path, planar (index `k` = pixel of the block): the source words
+/// of the four taps ([`tap_words`]: `tl, tr` top-left and top-right, `bl, br` bottom), the
+/// mask's (`ml, mr, mbl, mbr`), the fractions `q` (x, y) and the results per channel
+/// (`res[3]`: the mask).
+struct Stage {
+    tl: [u32; BLOCK],
+    tr: [u32; BLOCK],
+    bl: [u32; BLOCK],
+    br: [u32; BLOCK],
+    ml: [u32; BLOCK],
+    mr: [u32; BLOCK],
+    mbl: [u32; BLOCK],
+    mbr: [u32; BLOCK],
+    q: [[u32; BLOCK]; 2],
+    wt: [[u32; BLOCK]; 4],
+    res: [[u8; BLOCK]; 4],
+}
+
+impl Default for Stage {
+    fn default() -> Self {
+        let z = [0u32; BLOCK];
+        Stage {
+            tl: z,
+            tr: z,
+            bl: z,
+            br: z,
+            ml: z,
+            mr: z,
+            mbl: z,
+            mbr: z,
+            q: [z; 2],
+            wt: [z; 4],
+            res: [[0u8; BLOCK]; 4],
+        }
+    }
+}
+
+impl Stage {
+    /// The weighted sums of the staged block, `C` channels (and the mask): branch-free loops
+    /// over the planes, which the compiler vectorises.
+    #[inline(always)]
+    fn blend_block<const C: usize>(&mut self, mask: bool) {
+        let [qx, qy] = &self.q;
+        let [w0, w1, w2, w3] = &mut self.wt;
+        for k in 0..BLOCK {
+            [w0[k], w1[k], w2[k], w3[k]] = weights(qx[k], qy[k]);
+        }
+        for c in 0..C {
+            let words = [&self.tl, &self.tr, &self.bl, &self.br];
+            blend(words, &self.wt, 8 * c as u32, C, &mut self.res[c]);
+        }
+        if mask {
+            let words = [&self.ml, &self.mr, &self.mbl, &self.mbr];
+            blend(words, &self.wt, 0, 1, &mut self.res[3]);
+        }
+    }
+}
+
+/// The source words of a pair of adjacent taps (`p`: their `2 C` bytes, C = 1 or 3): channel
+/// `c` of the left tap is byte `c` of the first word, of the right tap byte
+/// [`right_byte`]`(C) + c` of the second (for C = 3 the words are bytes 0..4 and 2..6, two
+/// loads).
+#[inline(always)]
+fn tap_words(p: &[u8]) -> [u32; 2] {
+    if p.len() == 6 {
+        if let (Some(a), Some(b)) = (p.first_chunk::<4>(), p.last_chunk::<4>()) {
+            return [u32::from_le_bytes(*a), u32::from_le_bytes(*b)];
+        }
+    }
+    match *p {
+        [a, b] => [u32::from(a), u32::from(b)],
+        _ => [0, 0],
+    }
+}
+
+/// Byte of channel 0 of the right tap in its [`tap_words`] word.
+#[inline(always)]
+const fn right_byte(channels: usize) -> u32 {
+    if channels == 3 {
+        1
+    } else {
+        0
+    }
+}
+
+/// The weighted sums of one plane of a block: `words` are the tap words (top-left,
+/// top-right, bottom-left, bottom-right; [`tap_words`] of `channels` channels), `shift` the
+/// bit of the channel in the left word, `wt` the four weight planes.
+#[inline(always)]
+fn blend(
+    words: [&[u32; BLOCK]; 4],
+    wt: &[[u32; BLOCK]; 4],
+    shift: u32,
+    channels: usize,
+    out: &mut [u8; BLOCK],
+) {
+    let [t0, t1, t2, t3] = words;
+    let [w0, w1, w2, w3] = wt;
+    let rs = shift + 8 * right_byte(channels);
+    for k in 0..BLOCK {
+        let v = w0[k] * ((t0[k] >> shift) & 255)
+            + w1[k] * ((t1[k] >> rs) & 255)
+            + w2[k] * ((t2[k] >> shift) & 255)
+            + w3[k] * ((t3[k] >> rs) & 255);
+        // At most 255 * ONE^2 + HALF_SUM < 2^31; the result is at most 255.
+        out[k] = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
+    }
+}
+
+/// A resampled mask to 255 (valid) where it is 255 and 0 elsewhere.
+fn threshold_mask(m: &mut [u8]) {
+    for v in m {
+        *v = if *v < 255 { 0 } else { 255 };
     }
 }
 
@@ -507,6 +691,14 @@ mod tests {
                                 .map_or(0, |(t, _)| bilinear_ref(&src, w, ch, c, t));
                             assert_eq!(out[i * ch + c], want, "{w}x{h} ch {ch} px {i} at {p:?}");
                         }
+                    }
+                    if ch == 3 {
+                        // The fused pass equals the two calls.
+                        let mask: Vec<u8> = src.iter().step_by(3).copied().collect();
+                        let (rgb, m) = map.remap_rgb_and_mask(&src, &mask).unwrap();
+                        assert_eq!(rgb, out);
+                        assert_eq!(m, map.remap_mask(&mask).unwrap());
+                        assert!(map.remap_rgb_and_mask(&src, &mask[1..]).is_err());
                     }
                     if ch == 1 {
                         let m = map.remap_mask(&src).unwrap();

@@ -154,10 +154,10 @@ impl<'a> DslrReader<'a> {
             Some(map) => {
                 let pixels = decode_rgb(&src, w, h, limits)
                     .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
-                let rgb =
-                    map.remap_u8(&pixels, 3).map_err(|e| Fault::new(&img_path, "bad_image", e))?;
-                let m =
-                    map.remap_mask(&mask.data).map_err(|e| Fault::new(&mpath, "bad_mask", e))?;
+                // (Both sizes were checked against the image above.)
+                let (rgb, m) = map
+                    .remap_rgb_and_mask(&pixels, &mask.data)
+                    .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
                 (encode_png(&rgb, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?, m)
             }
             None => (src, mask.data),
