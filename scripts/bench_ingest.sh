@@ -14,8 +14,13 @@
 # (`--threads 0` / `--threads N`) and are wall time, as is the scaling (wall 1 core / wall N
 # cores): those need an idle machine, so the load average is printed before and after.
 #
+# With --instructions, each ingest (1 thread) and each bound run once under callgrind instead
+# (valgrind; the bound counted only inside its per-item work function) and the table gives
+# instruction counts and their ratio: not the target metric (time), but deterministic, so
+# that a change can be judged on a busy machine where CPU-time ratios drift by +-0.1.
+#
 # Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--size SIZE]
-#                                    [--driver bin|example] [DATASET ...]
+#                                    [--driver bin|example] [--instructions] [DATASET ...]
 #        (defaults: 8 scenes x 16 frames, 3 runs, all datasets; SIZE = `default` (each layout
 #        writer's small default), `real` (each dataset's typical release size, see REAL_SIZE
 #        below) or WxH for every dataset; --driver example runs the same library calls
@@ -29,7 +34,7 @@ set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 PROFILE="${GELOC_BENCH_PROFILE:-release}"
-SCENES=8 FRAMES=16 RUNS=3 DRIVER=bin SIZE=default
+SCENES=8 FRAMES=16 RUNS=3 DRIVER=bin SIZE=default INSTR=0
 DATASETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -38,7 +43,8 @@ while [ $# -gt 0 ]; do
     --runs) RUNS="$2"; shift 2 ;;
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
-    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
+    --instructions) INSTR=1; shift ;;
+    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -142,6 +148,44 @@ bound_once() { # root store threads pinned(0/1)
 col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
+
+# Instruction counts (--instructions): prints "ingest_ir bound_ir".
+instructions() { # dataset root
+  rm -rf "$WORK/store"
+  ingest_argv "$1" "$2" "$WORK/store" 1
+  valgrind --tool=callgrind --callgrind-out-file="$WORK/cg.ingest" "${ARGV[@]}" > /dev/null 2>&1
+  valgrind --tool=callgrind --callgrind-out-file="$WORK/cg.bound" \
+    --toggle-collect='codec_bound::do_work' "$BOUND" --root "$2" --store "$WORK/store" \
+    --threads 1 --runs 1 "${INPUTS[@]}" > /dev/null 2>&1
+  local a b
+  a=$(sed -n 's/^summary: *//p' "$WORK/cg.ingest")
+  b=$(sed -n 's/^summary: *//p' "$WORK/cg.bound")
+  echo "${a:-0} ${b:-0}"
+}
+if [ "$INSTR" = 1 ]; then
+  command -v valgrind > /dev/null || { echo "--instructions needs valgrind" >&2; exit 2; }
+  echo "instructions (callgrind, 1 thread); $SCENES scenes x $FRAMES frames; size: $SIZE;" \
+    "driver: $DRIVER"
+  echo
+  echo "| dataset | size | views | ingest (Ir) | bound (Ir) | ingest/bound (Ir) |"
+  echo "|---|---|---|---|---|---|"
+  for ds in "${DATASETS[@]}"; do
+    raw="$WORK/$ds"
+    rm -rf "$raw"
+    sz=$(size_of "$ds")
+    if ! synth "$ds" "$raw" "$sz" > /dev/null 2>&1; then
+      echo "| $ds | ${sz:-default} | (skipped: synth failed) ||||"
+      continue
+    fi
+    trace_inputs "$ds" "$raw"
+    read -r ir_i ir_b < <(instructions "$ds" "$raw")
+    views=$("$BOUND" --root "$raw" --store "$WORK/store" --threads 1 --runs 1 \
+      | sed -n 's/views=\([0-9]*\).*/\1/p')
+    echo "| $ds | ${sz:-default} | $views | $ir_i | $ir_b | $(ratio "$ir_i" "$ir_b")x |"
+    rm -rf "$raw" "$WORK/store"
+  done
+  exit 0
+fi
 
 echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs);" \
   "uptime at start: $(uptime); $SCENES scenes x $FRAMES frames; size: $SIZE;" \

@@ -116,6 +116,9 @@ impl Container {
     }
 }
 
+/// One item of codec work (not inlined, so that `valgrind --tool=callgrind
+/// --toggle-collect='codec_bound::do_work'` counts exactly the timed work).
+#[inline(never)]
 fn do_work(w: &Work, limits: &Limits) -> usize {
     match w {
         Work::Input(p) => {
