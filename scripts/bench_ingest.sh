@@ -99,7 +99,7 @@ mkdir -p "$WORK"
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 CORES=$(nproc)
 PIN=(taskset -c 0)
-# One ingest into a fresh store; prints "wall cpu" (s).
+# One ingest into a fresh store; prints "wall cpu user sys" (s).
 ingest_once() { # dataset root threads pinned(0/1)
   local pin=()
   [ "$4" = 1 ] && pin=("${PIN[@]}")
@@ -110,13 +110,16 @@ ingest_once() { # dataset root threads pinned(0/1)
     # (GNU time's %U/%S print 10 ms steps, too coarse for sub-second runs).
     local t0 t1
     t0=$(date +%s.%N)
-    "${pin[@]}" perf stat -x, -e task-clock -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
+    "${pin[@]}" perf stat -x, -e task-clock,user_time,system_time -o "$WORK/time" "${ARGV[@]}" \
+      > /dev/null 2>&1
     t1=$(date +%s.%N)
     awk -F, -v w="$(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }')" \
-      '$3 == "task-clock" { printf "%.4f %.4f\n", w, $1 / 1000 }' "$WORK/time"
+      '$3 == "task-clock" { c = $1 / 1000 } $3 == "user_time" { u = $1 / 1e9 }
+       $3 == "system_time" { s = $1 / 1e9 }
+       END { printf "%.4f %.4f %.4f %.4f\n", w, c, u, s }' "$WORK/time"
   else
     "${pin[@]}" /usr/bin/time -f "%e %U %S" -o "$WORK/time" "${ARGV[@]}" > /dev/null 2>&1
-    awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$WORK/time"
+    awk '{ printf "%s %.3f %s %s\n", $1, $2 + $3, $2, $3 }' "$WORK/time"
   fi
 }
 # CPU time source for ingest runs: perf stat when it can count task-clock here.
@@ -138,12 +141,13 @@ trace_inputs() { # dataset root
   rm -rf "$WORK/store_trace" "$WORK/strace"
   INPUTS=(--inputs "$WORK/inputs")
 }
-# One timed run of the bound (its work list is built first, untimed); prints "wall cpu" (s).
+# One timed run of the bound (its work list is built first, untimed); prints
+# "wall cpu user sys" (s).
 bound_once() { # root store threads pinned(0/1)
   local pin=()
   [ "$4" = 1 ] && pin=("${PIN[@]}")
   "${pin[@]}" "$BOUND" --root "$1" --store "$2" --threads "$3" --runs 1 "${INPUTS[@]}" \
-    | sed -n 's/.*median_s=\([0-9.]*\) cpu_s=\([0-9.]*\).*/\1 \2/p'
+    | sed -n 's/.*median_s=\([0-9.]*\) cpu_s=\([0-9.]*\).*user_s=\([0-9.]*\) sys_s=\([0-9.]*\).*/\1 \2 \3 \4/p'
 }
 col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
@@ -192,11 +196,12 @@ echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | x
   "medians of $RUNS runs; driver: $DRIVER"
 echo
 echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
-  "ingest/bound 1 core (CPU) | ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
+  "ingest/bound 1 core (CPU) | user ingest/bound 1 core | sys ms/view ingest (bound) |" \
+  "ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
   "bound $CORES cores (views/s) | ingest/bound $CORES cores (wall) |" \
   "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |" \
   "bound CPU $CORES/1 |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
   raw="$WORK/$ds"
   rm -rf "$raw"
@@ -218,8 +223,11 @@ for ds in "${DATASETS[@]}"; do
     | sed -n 's/views=\([0-9]*\).*/\1/p')
   w_i1=$(col i1 1) c_i1=$(col i1 2) w_in=$(col in 1) c_in=$(col in 2)
   w_b1=$(col b1 1) c_b1=$(col b1 2) w_bn=$(col bn 1) c_bn=$(col bn 2)
+  u_i1=$(col i1 3) s_i1=$(col i1 4) u_b1=$(col b1 3) s_b1=$(col b1 4)
+  ms() { awk -v a="$1" -v n="$views" 'BEGIN { printf "%.3f", 1000 * a / n }'; }
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
-    "$(ratio "$c_i1" "$c_b1")x | $(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
+    "$(ratio "$c_i1" "$c_b1")x | $(ratio "$u_i1" "$u_b1")x | $(ms "$s_i1") ($(ms "$s_b1")) |" \
+    "$(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
     "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") | $(ratio "$c_bn" "$c_b1") |"
   rm -rf "$raw" "$WORK/store"
@@ -232,3 +240,5 @@ echo "manifest); the bound times only its codec work, on the files ingest opened
 echo "'ingest CPU $CORES/1' and 'bound CPU $CORES/1' are the CPU time of the $CORES-core run over"
 echo "the 1-core run (1.00 = no parallel overhead; the same figure for both means the extra CPU"
 echo "comes from the cores slowing each other down, not from ingest's own parallel structure)."
+echo "'user' and 'sys' split the 1-core CPU time (perf / getrusage): kernel time is mostly reading"
+echo "the inputs (both) and, for ingest, writing the store and faulting in fresh buffers."

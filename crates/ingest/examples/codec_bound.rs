@@ -25,9 +25,10 @@
 //! ingest does) in a rayon pool of `--threads`.
 //!
 //! Usage: `codec_bound --root DIR --store DIR [--threads N] [--runs R] [--inputs FILE]`;
-//! prints one line `views=<n> median_s=<t> cpu_s=<c> views_per_s=<v>`: medians over R runs
-//! (default 3) of the wall time and of the process CPU time (user + system of every thread,
-//! from `/proc/self/task/*/schedstat`; robust to other load on the machine) of the timed part.
+//! prints one line `views=<n> median_s=<t> cpu_s=<c> views_per_s=<v> user_s=<u> sys_s=<s>`:
+//! medians over R runs (default 3) of the wall time and of the process CPU time (user +
+//! system of every thread, from `/proc/self/task/*/schedstat`; robust to other load on the
+//! machine) of the timed part, and of its user and system shares (`getrusage`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -283,19 +284,39 @@ fn main() {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     // Start the pool's threads before the first measurement.
     pool.install(|| (0..64).into_par_iter().for_each(|_| {}));
-    let (mut times, mut cpus) = (Vec::new(), Vec::new());
+    let (mut times, mut cpus, mut users, mut syss) = (Vec::new(), Vec::new(), vec![], vec![]);
     for _ in 0..runs.max(1) {
-        let (t, c) = (Instant::now(), process_cpu_s());
+        let (t, c, (u, s)) = (Instant::now(), process_cpu_s(), user_sys_s());
         let n: usize = pool.install(|| work.par_iter().map(|w| do_work(w, &limits)).sum());
         times.push(t.elapsed().as_secs_f64());
         cpus.push(process_cpu_s() - c);
+        let (u2, s2) = user_sys_s();
+        users.push(u2 - u);
+        syss.push(s2 - s);
         assert!(n > 0 || views == 0);
     }
-    times.sort_by(f64::total_cmp);
-    cpus.sort_by(f64::total_cmp);
-    let (med, cpu) = (times[times.len() / 2], cpus[cpus.len() / 2]);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (med, cpu, user, sys) = (median(times), median(cpus), median(users), median(syss));
     println!(
-        "views={views} median_s={med:.6} cpu_s={cpu:.6} views_per_s={:.1}",
+        "views={views} median_s={med:.6} cpu_s={cpu:.6} views_per_s={:.1} user_s={user:.6} \
+         sys_s={sys:.6}",
         views as f64 / med
     );
+}
+
+/// User and system CPU time (s) of the process so far (`getrusage`, microseconds).
+fn user_sys_s() -> (f64, f64) {
+    // SAFETY: `getrusage` only writes the `rusage` struct it is given, which is a valid,
+    // zero-initialised `libc::rusage` owned by this frame.
+    #[allow(unsafe_code)]
+    let ru = unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut ru);
+        ru
+    };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (s(ru.ru_utime), s(ru.ru_stime))
 }
