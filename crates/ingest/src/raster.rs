@@ -27,7 +27,8 @@
 //! the interval. The z-buffer holds the largest accepted `1/z` (the nearest surface: `1/x`
 //! rounded is non-increasing, so the depth `1 / max(1/z)` is the smallest `z`) and the far
 //! plane is the smallest `1/z` whose rounded reciprocal is `<= zfar`, so no fragment divides.
-//! Triangles are clipped without allocating.
+//! Triangles are clipped without allocating. The rasterising loops and the final `z = 1 / q`
+//! pass run on the AVX2 path of `geloc_core::simd::dispatch` (same bits on every path).
 //!
 //! Parallelism: triangles are clipped and projected in parallel (rayon, collected in face
 //! order), binned into bands of [`BAND_ROWS`] rows in face order, and bands are rasterised in
@@ -148,7 +149,12 @@ pub fn render_depth(
             );
         },
     );
-    Ok(inv_buf.into_iter().map(|q| if q > 0.0 { (1.0 / q) as f32 } else { 0.0 }).collect())
+    // A select over a vectorised division (AVX2: four pixels per instruction; IEEE division,
+    // so the same bits on every path).
+    Ok(geloc_core::simd::dispatch(
+        #[inline(always)]
+        || inv_buf.iter().map(|&q| if q > 0.0 { (1.0 / q) as f32 } else { 0.0 }).collect(),
+    ))
 }
 
 /// The smallest `q > 0` with `1 / q` (rounded) `<= zfar`: since the rounded reciprocal is

@@ -67,7 +67,8 @@
 //! (`frac >= 1/2` is exact at 1/4096 px), plus the runs of output pixels outside the source.
 //! Resampling runs in blocks of 64 output pixels (images of at least 2 x 2): the taps of a
 //! block (two pairs of adjacent source pixels per output pixel, all inside the image) are
-//! copied into planes, two 32-bit words per pair for RGB, and the weighted sums run over the
+//! copied into planes (two 32-bit words per pair for RGB, the mask's four taps in the bytes
+//! of one word), and the weighted sums run over the
 //! planes in branch-free loops that the compiler vectorises (AVX2 through
 //! `geloc_core::simd::dispatch`; integer arithmetic, so the result does not depend on the
 //! path); then the outside runs are zeroed. [`UndistortMap::remap_rgb_and_mask`] resamples
@@ -413,9 +414,9 @@ impl UndistortMap {
                         }
                         if M {
                             let j = (b.off as usize).min(mlim);
-                            if let (Some(t), Some(d)) = (mtop.get(j..j + 2), mbot.get(j..j + 2)) {
-                                [st.ml[k], st.mr[k]] = tap_words(t);
-                                [st.mbl[k], st.mbr[k]] = tap_words(d);
+                            let (t, d) = (mtop.get(j..j + 2), mbot.get(j..j + 2));
+                            if let (Some(&[t0, t1]), Some(&[d0, d1])) = (t, d) {
+                                st.mw[k] = u32::from_le_bytes([t0, t1, d0, d1]);
                             }
                         }
                     }
@@ -467,17 +468,14 @@ const BLOCK: usize = 64;
 
 /// One block of the block path, planar (index `k` = pixel of the block): the source words
 /// of the four taps ([`tap_words`]: `tl, tr` top-left and top-right, `bl, br` bottom), the
-/// mask's (`ml, mr, mbl, mbr`), the fractions `q` (x, y) and the results per channel
+/// mask's four taps as the bytes of one word (`mw`), the fractions `q` (x, y) and the results per channel
 /// (`res[3]`: the mask).
 struct Stage {
     tl: [u32; BLOCK],
     tr: [u32; BLOCK],
     bl: [u32; BLOCK],
     br: [u32; BLOCK],
-    ml: [u32; BLOCK],
-    mr: [u32; BLOCK],
-    mbl: [u32; BLOCK],
-    mbr: [u32; BLOCK],
+    mw: [u32; BLOCK],
     q: [[u32; BLOCK]; 2],
     wt: [[u32; BLOCK]; 4],
     res: [[u8; BLOCK]; 4],
@@ -486,19 +484,7 @@ struct Stage {
 impl Default for Stage {
     fn default() -> Self {
         let z = [0u32; BLOCK];
-        Stage {
-            tl: z,
-            tr: z,
-            bl: z,
-            br: z,
-            ml: z,
-            mr: z,
-            mbl: z,
-            mbr: z,
-            q: [z; 2],
-            wt: [z; 4],
-            res: [[0u8; BLOCK]; 4],
-        }
+        Stage { tl: z, tr: z, bl: z, br: z, mw: z, q: [z; 2], wt: [z; 4], res: [[0u8; BLOCK]; 4] }
     }
 }
 
@@ -512,13 +498,15 @@ impl Stage {
         for k in 0..BLOCK {
             [w0[k], w1[k], w2[k], w3[k]] = weights(qx[k], qy[k]);
         }
+        let rb = 8 * right_byte(C);
         for c in 0..C {
             let words = [&self.tl, &self.tr, &self.bl, &self.br];
-            blend(words, &self.wt, 8 * c as u32, C, &mut self.res[c]);
+            let l = 8 * c as u32;
+            blend(words, [l, l + rb, l, l + rb], &self.wt, &mut self.res[c]);
         }
         if mask {
-            let words = [&self.ml, &self.mr, &self.mbl, &self.mbr];
-            blend(words, &self.wt, 0, 1, &mut self.res[3]);
+            let words = [&self.mw; 4];
+            blend(words, [0, 8, 16, 24], &self.wt, &mut self.res[3]);
         }
     }
 }
@@ -550,25 +538,24 @@ const fn right_byte(channels: usize) -> u32 {
     }
 }
 
-/// The weighted sums of one plane of a block: `words` are the tap words (top-left,
-/// top-right, bottom-left, bottom-right; [`tap_words`] of `channels` channels), `shift` the
-/// bit of the channel in the left word, `wt` the four weight planes.
+/// The weighted sums of one plane of a block: tap `i` (top-left, top-right, bottom-left,
+/// bottom-right) of pixel `k` is byte `shifts[i] / 8` of `words[i][k]`, its weight
+/// `wt[i][k]`.
 #[inline(always)]
 fn blend(
     words: [&[u32; BLOCK]; 4],
+    shifts: [u32; 4],
     wt: &[[u32; BLOCK]; 4],
-    shift: u32,
-    channels: usize,
     out: &mut [u8; BLOCK],
 ) {
     let [t0, t1, t2, t3] = words;
+    let [s0, s1, s2, s3] = shifts;
     let [w0, w1, w2, w3] = wt;
-    let rs = shift + 8 * right_byte(channels);
     for k in 0..BLOCK {
-        let v = w0[k] * ((t0[k] >> shift) & 255)
-            + w1[k] * ((t1[k] >> rs) & 255)
-            + w2[k] * ((t2[k] >> shift) & 255)
-            + w3[k] * ((t3[k] >> rs) & 255);
+        let v = w0[k] * ((t0[k] >> s0) & 255)
+            + w1[k] * ((t1[k] >> s1) & 255)
+            + w2[k] * ((t2[k] >> s2) & 255)
+            + w3[k] * ((t3[k] >> s3) & 255);
         // At most 255 * ONE^2 + HALF_SUM < 2^31; the result is at most 255.
         out[k] = ((v + HALF_SUM) >> (2 * FRAC_BITS)) as u8;
     }
