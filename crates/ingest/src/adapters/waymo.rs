@@ -60,7 +60,7 @@ use crate::formats::waymo_camera::{
     depth_from_projection, is_distorted, project_points_into, remove_hidden_points, undistort_map,
     undistort_with, CameraProjection, HiddenScratch,
 };
-use crate::formats::waymo_lidar::{frame_points, LidarPoints};
+use crate::formats::waymo_lidar::{frame_points_into, LidarPoints};
 use crate::formats::waymo_proto::{decode_frame, CameraImage, Context, Frame, Transform};
 use crate::limits::Limits;
 use crate::store::rgb::{decode_rgb8, encode_jpeg};
@@ -191,13 +191,21 @@ struct Segment<'a> {
 struct FrameCtx<'a> {
     scene: &'a SceneRef,
     path: &'a Path,
-    lidar: &'a Result<LidarPoints, String>,
+    lidar: Result<&'a LidarPoints, String>,
     limits: &'a Limits,
 }
 
-/// Per-view buffers reused across a segment's views (sizes follow the images).
+/// Buffers reused across a segment's frames and views (sizes follow the inputs).
 #[derive(Default)]
 struct Scratch {
+    /// The frame's lidar points (refilled per frame).
+    lidar: LidarPoints,
+    views: ViewScratch,
+}
+
+/// The per-camera part of [`Scratch`].
+#[derive(Default)]
+struct ViewScratch {
     proj: CameraProjection,
     hidden: HiddenScratch,
 }
@@ -252,15 +260,17 @@ fn read_frame(
     scratch: &mut Scratch,
     sink: &mut Sink<'_>,
 ) -> ControlFlow<()> {
-    let lidar = frame_points(frame, &ctx.laser_calibrations, seg.limits)
+    let Scratch { lidar: points, views } = scratch;
+    let lidar = frame_points_into(points, frame, &ctx.laser_calibrations, seg.limits)
+        .map(|()| &*points)
         .map_err(|e| format!("record {index}: {e}"));
-    let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar: &lidar, limits: seg.limits };
+    let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar, limits: seg.limits };
     let mut images: Vec<&CameraImage> = frame.images.iter().collect();
     images.sort_by_key(|i| i.name.unwrap_or(0));
     for img in images {
         let cam = img.name.unwrap_or(0);
         let frame_id = format!("{index:05}_{cam}");
-        let item = match camera_view(&fc, &frame_id, img, ctx, maps, scratch) {
+        let item = match camera_view(&fc, &frame_id, img, ctx, maps, views) {
             Ok(v) => SceneItem::View(Box::new(v)),
             Err((reason, detail)) => SceneItem::Skipped(Skip {
                 scene: fc.scene.name.clone(),
@@ -304,7 +314,7 @@ fn camera_view(
     img: &CameraImage,
     ctx: &Context,
     maps: &mut MapCache,
-    scratch: &mut Scratch,
+    scratch: &mut ViewScratch,
 ) -> Result<RawView, Fault> {
     let cam = img.name.unwrap_or(0);
     let cal = ctx
@@ -360,7 +370,7 @@ fn camera_view(
         }
         None => bytes.to_vec(),
     };
-    let lidar = fc.lidar.as_ref().map_err(|e| ("bad_range_image", e.clone()))?;
+    let lidar = *fc.lidar.as_ref().map_err(|e| ("bad_range_image", e.clone()))?;
     let depth: Option<DepthMap> = if lidar.points.is_empty() {
         None
     } else {

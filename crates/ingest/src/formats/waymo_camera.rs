@@ -13,8 +13,10 @@
 //! (triangles of neighbouring range-image returns) is rasterised into the camera
 //! ([`surface_zbuffer`]) and points clearly behind it are removed ([`remove_hidden`]): the roof
 //! lidar sees surfaces the cameras cannot (parallax), which a per-pixel z-buffer misses.
-//! The points are projected once per camera ([`project_points`]) for both; surface triangles
-//! whose corners all lie beyond one side of the image are culled before set-up.
+//! The points are projected once per camera ([`project_points`]) for both, by a branch-free
+//! loop compiled for AVX2 where the CPU has it (the same values bit for bit as the plain
+//! per-point rule, [`project_points_plain`]); surface triangles whose corners all lie beyond
+//! one side of the image are culled before set-up.
 //! [`surface_zbuffer`] / [`surface_from_projection`] and [`remove_hidden`] are the plain
 //! definition (a dense surface, then a 3x3 test per depth pixel); ingest uses
 //! [`remove_hidden_points`], which computes the same result (bit for bit, tested) while
@@ -98,7 +100,13 @@ pub struct CameraProjection {
     /// The points in front whose pixel `(round(u), round(v))` (`floor(u + 0.5)`, likewise
     /// `v`) lies in the image, in point order: `(row-major pixel index, z as f32)`.
     pub hits: Vec<(usize, f32)>,
+    /// Per point, during [`project_points_into`]: its pixel index or [`NO_HIT`], and `z`.
+    pixel: Vec<u32>,
+    z: Vec<f32>,
 }
+
+/// The pixel index of a point without a hit, during [`project_points_into`].
+const NO_HIT: u32 = u32::MAX;
 
 /// Outcode: `u < 0`.
 pub const OUT_LEFT: u8 = 1;
@@ -125,7 +133,92 @@ pub fn project_points(
 }
 
 /// [`project_points`] into an existing projection, reusing its buffers.
+///
+/// Images of fewer than `2^32 - 1` pixels take a branch-free loop over the points (compiled
+/// for AVX2 through [`geloc_core::simd::dispatch`]; every value is computed, and those of
+/// points behind the camera are replaced after), then an in-order pass that collects the
+/// hits. The camera-frame point is `cam_from_world.apply(p)` written out (nalgebra's
+/// unit-quaternion rotation `t = 2 v × p`, `p + w t + v × t`, in its order of operations, then
+/// the translation), so every value equals [`project_points_plain`]'s bit for bit (tested);
+/// larger images use that plain loop.
 pub fn project_points_into(
+    proj: &mut CameraProjection,
+    points: &[Point3<f64>],
+    world_from_cam: &WorldFromCam,
+    k: &Intrinsics,
+    w: usize,
+    h: usize,
+) {
+    if w.checked_mul(h).is_none_or(|n| n >= NO_HIT as usize) {
+        project_points_plain(proj, points, world_from_cam, k, w, h);
+        return;
+    }
+    let cam_from_world = world_from_cam.inverse();
+    let iso = cam_from_world.isometry();
+    let qc = iso.rotation.quaternion().coords;
+    let (vx, vy, vz, qw) = (qc[0], qc[1], qc[2], qc[3]);
+    let tr = iso.translation.vector;
+    let (trx, try_, trz) = (tr[0], tr[1], tr[2]);
+    let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
+    let (wf, hf) = (w as f64, h as f64);
+    let w32 = w as u32;
+    proj.width = w;
+    proj.height = h;
+    let n = points.len();
+    proj.uvi.resize(n, [0.0; 3]);
+    proj.code.resize(n, OUT_BEHIND);
+    proj.pixel.resize(n, NO_HIT);
+    proj.z.resize(n, 0.0);
+    let (fx, fy, cx, cy) = (k.fx, k.fy, k.cx, k.cy);
+    let CameraProjection { uvi, code, pixel, z, hits, .. } = proj;
+    geloc_core::simd::dispatch(
+        #[inline(always)]
+        || {
+            let (uvi, code) = (&mut uvi[..n], &mut code[..n]);
+            let (pixel, z) = (&mut pixel[..n], &mut z[..n]);
+            for i in 0..n {
+                let (px, py, pz) = (points[i].x, points[i].y, points[i].z);
+                // `UnitQuaternion * Vector3` of nalgebra, then `+ translation`.
+                let (tx, ty, tz) = (
+                    (vy * pz - vz * py) * 2.0,
+                    (vz * px - vx * pz) * 2.0,
+                    (vx * py - vy * px) * 2.0,
+                );
+                let (sx, sy, sz) = (vy * tz - vz * ty, vz * tx - vx * tz, vx * ty - vy * tx);
+                let qx = tx * qw + sx + px + trx;
+                let qy = ty * qw + sy + py + try_;
+                let qz = tz * qw + sz + pz + trz;
+                let front = qz > MIN_Z;
+                let (u, v) = (fx * qx / qz + cx, fy * qy / qz + cy);
+                let iz = 1.0 / qz;
+                uvi[i] = if front { [u, v, iz] } else { [0.0; 3] };
+                let out = (if u < 0.0 { OUT_LEFT } else { 0 })
+                    | (if u > wm { OUT_RIGHT } else { 0 })
+                    | (if v < 0.0 { OUT_TOP } else { 0 })
+                    | (if v > hm { OUT_BOTTOM } else { 0 });
+                code[i] = if front { out } else { OUT_BEHIND };
+                // As in the plain loop: `floor(a)` is in `[0, W)` exactly when `a` is (NaN
+                // fails), and there it is `a` truncated; the saturating conversions give any
+                // value elsewhere, which is not used.
+                let (a, b) = (u + 0.5, v + 0.5);
+                let inside = front & (a >= 0.0) & (a < wf) & (b >= 0.0) & (b < hf);
+                let at = (b as i32 as u32).wrapping_mul(w32).wrapping_add(a as i32 as u32);
+                pixel[i] = if inside { at } else { NO_HIT };
+                z[i] = qz as f32;
+            }
+        },
+    );
+    hits.clear();
+    for (&p, &zf) in pixel.iter().zip(z.iter()) {
+        if p != NO_HIT {
+            hits.push((p as usize, zf));
+        }
+    }
+}
+
+/// [`project_points_into`] one point at a time (the plain rule; used for images of `2^32 - 1`
+/// pixels or more, and as the reference of the tests).
+pub fn project_points_plain(
     proj: &mut CameraProjection,
     points: &[Point3<f64>],
     world_from_cam: &WorldFromCam,
@@ -332,26 +425,20 @@ fn raster(inv_buf: &mut [f64], w: usize, h: usize, t: [[f64; 3]; 3], max_extent:
 
 /// `x.ceil()` without the libm call (baseline x86-64 has no rounding instruction): exact for
 /// `|x| < 2^63`; beyond (and for NaN) it differs only where the bounding box above rejects the
-/// triangle either way.
+/// triangle either way. Branch-free (a fractional part is as likely below as above a half, so
+/// a branch would be mispredicted often): `t + 1` is selected by masking the bits of `1.0`,
+/// and `t + 0.0` is `t` (`t`, converted from an integer, is never `-0.0`).
 #[inline(always)]
 fn ceil(x: f64) -> f64 {
     let t = x as i64 as f64;
-    if t < x {
-        t + 1.0
-    } else {
-        t
-    }
+    t + f64::from_bits(1.0f64.to_bits() & 0u64.wrapping_sub(u64::from(t < x)))
 }
 
 /// `x.floor()` as [`ceil`].
 #[inline(always)]
 fn floor(x: f64) -> f64 {
     let t = x as i64 as f64;
-    if t > x {
-        t - 1.0
-    } else {
-        t
-    }
+    t - f64::from_bits(1.0f64.to_bits() & 0u64.wrapping_sub(u64::from(t > x)))
 }
 
 /// Zeroes the depths that lie behind the lidar surface (`surface` from [`surface_zbuffer`]:
@@ -461,6 +548,19 @@ mod tests {
         }
         assert_eq!(proj.hits, hits);
         assert!(behind > 1000 && hits.len() > 100, "{behind} {}", hits.len());
+        // The plain per-point loop (the path of huge images) gives the same projection.
+        let mut plain = CameraProjection::default();
+        project_points_plain(&mut plain, &pts, &pose, &k, w, h);
+        let bits =
+            |p: &CameraProjection| p.uvi.iter().map(|c| c.map(f64::to_bits)).collect::<Vec<_>>();
+        assert_eq!(bits(&plain), bits(&proj));
+        assert_eq!((plain.code, plain.hits), (proj.code.clone(), proj.hits.clone()));
+        // Refilling a used projection with fewer points gives the same as a fresh one.
+        let mut reused = proj.clone();
+        project_points_into(&mut reused, &pts[..100], &pose, &k, w, h);
+        let fresh = project_points(&pts[..100], &pose, &k, w, h);
+        assert_eq!(bits(&reused), bits(&fresh));
+        assert_eq!((reused.code, reused.hits), (fresh.code, fresh.hits));
     }
 
     #[test]
@@ -488,6 +588,28 @@ mod tests {
         assert_eq!(remove_hidden(&mut d, &surf), 1);
         assert_eq!(d.get(5, 5), None);
         assert_eq!(d.get(4, 5), Some(5.04));
+    }
+
+    #[test]
+    fn branch_free_ceil_and_floor_equal_std() {
+        let mut vals = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1e-300, -1e-300, 4503599627370495.5];
+        let mut seed = 3u64;
+        for n in 0..20000 {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let f = (seed >> 11) as f64 / (1u64 << 53) as f64;
+            let x = match n % 4 {
+                0 => (f - 0.5) * 4000.0,
+                1 => ((f - 0.5) * 4000.0).round(),
+                2 => ((f - 0.5) * 4000.0).round() + 0.5,
+                _ => (f - 0.5) * 2f64.powi(n % 62),
+            };
+            vals.push(x);
+        }
+        for x in vals {
+            // Equal values (a zero's sign aside: the box clamps with `max(0.0)` either way).
+            assert_eq!(ceil(x), x.ceil(), "ceil {x}");
+            assert_eq!(floor(x), x.floor(), "floor {x}");
+        }
     }
 
     #[test]

@@ -138,6 +138,23 @@ pub fn frame_points(
     limits: &Limits,
 ) -> Result<LidarPoints, ErrorKind> {
     let mut out = LidarPoints::default();
+    frame_points_into(&mut out, frame, cals, limits)?;
+    Ok(out)
+}
+
+/// [`frame_points`] into `out`, reusing its buffers (points and grid cells) from frame to
+/// frame; after an error its content is unspecified (refill it before use).
+pub fn frame_points_into(
+    out: &mut LidarPoints,
+    frame: &Frame,
+    cals: &[LaserCalibration],
+    limits: &Limits,
+) -> Result<(), ErrorKind> {
+    out.points.clear();
+    out.lasers_used = 0;
+    out.with_pixel_pose = 0;
+    // The grids' cell buffers are kept for reuse (the first `used` are this frame's).
+    let mut used = 0;
     for laser in &frame.lasers {
         let Some(ri) = laser.ri_return1.as_ref() else { continue };
         let Some(bytes) = ri.range_image_compressed.as_deref().filter(|b| !b.is_empty()) else {
@@ -187,7 +204,15 @@ pub fn frame_points(
         limits.check_items("lidar points", out.points.len() as u64 + (h * w) as u64)?;
         // At most one point per cell (checked against the limits above): no reallocation.
         out.points.reserve(h * w);
-        let mut grid = RangeGrid { height: h, width: w, cells: vec![None; h * w] };
+        if out.grids.len() <= used {
+            out.grids.push(RangeGrid::default());
+        }
+        let grid = &mut out.grids[used];
+        used += 1;
+        grid.height = h;
+        grid.width = w;
+        grid.cells.clear();
+        grid.cells.resize(h * w, None);
         let split = |m: Matrix4<f64>| -> (Matrix3<f64>, Vector3<f64>) {
             (m.fixed_view::<3, 3>(0, 0).into(), m.fixed_view::<3, 1>(0, 3).into())
         };
@@ -232,11 +257,11 @@ pub fn frame_points(
                 out.points.push(Point3::from(pr * p_v + pt));
             }
         }
-        out.grids.push(grid);
         out.lasers_used += 1;
         out.with_pixel_pose += usize::from(pose_image.is_some());
     }
-    Ok(out)
+    out.grids.truncate(used);
+    Ok(())
 }
 
 #[cfg(test)]

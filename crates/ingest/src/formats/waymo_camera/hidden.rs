@@ -54,6 +54,17 @@ pub struct HiddenScratch {
     tile_bound: Vec<f64>,
     /// The triangles that pass the reference's culling: corners and clipped bounding box.
     tris: Vec<Triangle>,
+    /// Per range-image quad with a drawn triangle: its triangles in `tris` and their box.
+    quads: Vec<Quad>,
+}
+
+/// The one or two drawn triangles of a range-image quad: `tris[first..first + n]` and the
+/// union of their boxes (checked against the mask before either triangle's own box).
+#[derive(Debug, Clone, Copy)]
+struct Quad {
+    first: usize,
+    n: u8,
+    bbox: [u32; 4],
 }
 
 /// Tile side (pixels) of the per-tile bounds.
@@ -95,37 +106,55 @@ pub fn remove_hidden_points(
     let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
     let max_extent = (w.max(h) as f64 / 8.0).max(4.0);
     // Pass 1: the drawn triangles and, per tile, a bound of the `1/z` they can write there.
-    let HiddenScratch { codes, tile_bound, tris, .. } = &mut *scratch;
+    let HiddenScratch { codes, tile_bound, tris, quads, .. } = &mut *scratch;
     tile_bound.clear();
     tile_bound.resize(tw * th, 0.0);
     tris.clear();
+    quads.clear();
     // The image fits the `u32` box coordinates (a depth map holds fewer than 2^32 pixels).
     let (Ok(_), Ok(_)) = (u32::try_from(w), u32::try_from(h)) else { return 0 };
     for g in &lidar.grids {
-        grid_triangles(
+        grid_quads(
             g,
             proj,
             codes,
             #[inline(always)]
-            |idx, t| {
-                let Some(Setup { bbox: [x0, x1, y0, y1], bound }) = setup(t, w, h, max_extent)
-                else {
+            |cq, quad| {
+                let first = tris.len();
+                // The union of the drawn triangles' boxes and the largest of their bounds:
+                // a bound over a superset of each triangle's tiles stays a bound.
+                let (mut u, mut bound) = ([usize::MAX, 0, usize::MAX, 0], 0.0f64);
+                quad_triangles(
+                    cq,
+                    quad,
+                    proj,
+                    #[inline(always)]
+                    |idx, t| {
+                        let Some(s) = setup(t, w, h, max_extent) else { return };
+                        let [x0, x1, y0, y1] = s.bbox;
+                        u = [u[0].min(x0), u[1].max(x1), u[2].min(y0), u[3].max(y1)];
+                        bound = if s.bound > bound { s.bound } else { bound };
+                        tris.push(Triangle { idx, bbox: s.bbox.map(|v| v as u32) });
+                    },
+                );
+                let n = tris.len() - first;
+                if n == 0 {
                     return;
-                };
+                }
+                let [x0, x1, y0, y1] = u;
                 for ty in y0 / TILE..=y1 / TILE {
                     let row = tile_bound.get_mut(ty * tw + x0 / TILE..=ty * tw + x1 / TILE);
                     for b in row.unwrap_or(&mut []) {
                         *b = if bound > *b { bound } else { *b };
                     }
                 }
-                let bbox = [x0, x1, y0, y1].map(|v| v as u32);
-                tris.push(Triangle { idx, bbox });
+                quads.push(Quad { first, n: n as u8, bbox: u.map(|v| v as u32) });
             },
         );
     }
     // Pass 2: only the depths the bounds leave undecided need the exact surface around them.
     mark_needed(depth.data(), w, h, scratch);
-    let HiddenScratch { inv, need, depth_bits, tris, .. } = &mut *scratch;
+    let HiddenScratch { inv, need, depth_bits, tris, quads, .. } = &mut *scratch;
     if inv.len() < w * h {
         inv.resize(w * h, 0.0);
     }
@@ -135,16 +164,23 @@ pub fn remove_hidden_points(
         }
     });
     let mask = Mask { bits: need, words, w };
-    for tri in tris.iter() {
-        let bbox = tri.bbox.map(|v| v as usize);
-        if !any_masked(&mask, bbox) {
+    for q in quads.iter() {
+        if !any_masked(&mask, q.bbox.map(|v| v as usize)) {
             continue;
         }
-        let corner = |i: u32| proj.uvi.get(i as usize).copied();
-        if let (Some(a), Some(b), Some(c)) =
-            (corner(tri.idx[0]), corner(tri.idx[1]), corner(tri.idx[2]))
-        {
-            draw(inv, &mask, bbox, [a, b, c]);
+        let Some(quad_tris) = tris.get(q.first..q.first + usize::from(q.n)) else { continue };
+        for tri in quad_tris {
+            let bbox = tri.bbox.map(|v| v as usize);
+            // A lone triangle's box is the quad's, already checked.
+            if q.n > 1 && !any_masked(&mask, bbox) {
+                continue;
+            }
+            let corner = |i: u32| proj.uvi.get(i as usize).copied();
+            if let (Some(a), Some(b), Some(c)) =
+                (corner(tri.idx[0]), corner(tri.idx[1]), corner(tri.idx[2]))
+            {
+                draw(inv, &mask, bbox, [a, b, c]);
+            }
         }
     }
     let data = depth.data_mut();
@@ -252,18 +288,18 @@ struct Mask<'a> {
     w: usize,
 }
 
-/// Calls `f` with every surface triangle (point indices and `(u, v, 1/z)`) of one range image that
-/// [`super::surface_from_projection`] rasterises (before its bounding-box tests), in its
-/// order: quads of neighbouring cells (columns wrapping around), two triangles each, culled by
-/// outcodes and [`super::SURFACE_RANGE_RATIO`] (the rule of [`quad_triangles`], which both
-/// use). The quads whose four corners share an outcode bit are found a row at a time (a
-/// byte-wise AND the compiler vectorises) and skipped in blocks.
+/// Calls `f` with the outcodes and cells of every range-image quad of one grid (corners
+/// `(i, j)`, `(i, j+1)`, `(i+1, j)`, `(i+1, j+1)`, columns wrapping around) in the order of
+/// [`super::surface_from_projection`], except the quads whose four corners share an outcode
+/// bit (no triangle of theirs is drawn): those are found a row at a time (a byte-wise AND the
+/// compiler vectorises) and skipped in blocks. `f` gets the triangles with [`quad_triangles`],
+/// the rule the reference uses.
 #[inline(always)]
-fn grid_triangles(
+fn grid_quads(
     g: &RangeGrid,
     proj: &CameraProjection,
     codes: &mut [Vec<u8>; 3],
-    mut f: impl FnMut([u32; 3], [[f64; 3]; 3]),
+    mut f: impl FnMut([u8; 4], [Option<(u32, f32)>; 4]),
 ) {
     let gw = g.width;
     if gw == 0 || g.height < 2 {
@@ -272,10 +308,13 @@ fn grid_triangles(
     let cell = |i: usize, j: usize| g.cells.get(i * gw + j).copied().flatten();
     let fill = |row: &mut Vec<u8>, i: usize| {
         row.clear();
-        row.extend((0..gw).map(|j| match cell(i, j) {
+        let cells = g.cells.get(i * gw..(i + 1) * gw).unwrap_or(&[]);
+        row.extend(cells.iter().map(|c| match *c {
             Some((p, _)) => proj.code.get(p as usize).copied().unwrap_or(OUT_BEHIND),
             None => OUT_BEHIND,
         }));
+        // A short grid (fewer cells than `height x width`): its missing cells have no point.
+        row.resize(gw, OUT_BEHIND);
     };
     let [c0, c1, quad_and] = codes;
     fill(c1, 0);
@@ -300,7 +339,7 @@ fn grid_triangles(
                 let jn = if j + 1 == gw { 0 } else { j + 1 };
                 let cq = [c0[j], c0[jn], c1[j], c1[jn]];
                 let quad = [cell(i, j), cell(i, jn), cell(i + 1, j), cell(i + 1, jn)];
-                quad_triangles(cq, quad, proj, &mut f);
+                f(cq, quad);
             }
         }
     }
