@@ -221,10 +221,15 @@ fn float3_matrix<const N: usize>(
 /// Zeroes (marks invalid) the depths above `t`: DUSt3R's background mask.
 fn mask_background(depth: &mut [f32], t: f32) {
     // A select and an unconditional store, which the compiler vectorises (a conditional store
-    // stays scalar); the same values as `if *v > t { *v = 0.0 }`.
-    for v in depth {
-        *v = if *v > t { 0.0 } else { *v };
-    }
+    // stays scalar; AVX2 where the CPU has it); the same values as `if *v > t { *v = 0.0 }`.
+    geloc_core::simd::dispatch(
+        #[inline(always)]
+        || {
+            for v in depth {
+                *v = if *v > t { 0.0 } else { *v };
+            }
+        },
+    );
 }
 
 impl StaticThings3D {
