@@ -352,8 +352,9 @@ impl UndistortMap {
         }
     }
 
-    /// The block path of [`UndistortMap::remap_u8`] for `C` channels (and, with `mask`, of
-    /// [`UndistortMap::remap_mask`] in the same pass; outside pixels are left to the caller):
+    /// The block path of [`UndistortMap::remap_u8`] for `C` channels (and, when `M`, of
+    /// [`UndistortMap::remap_mask`] of `mask` into `mask_out` in the same pass; outside pixels
+    /// are left to the caller):
     /// per [`BLOCK`] output pixels, the four taps of every channel are copied into planes
     /// (scalar: the taps are two pairs of adjacent source pixels, all inside the image), and
     /// the weighted sums run over the planes, a branch-free loop that the compiler vectorises
@@ -404,8 +405,7 @@ impl UndistortMap {
                 let mut mask_blocks = mask_out.chunks_mut(BLOCK);
                 for (bils, o) in self.bil.chunks(BLOCK).zip(out_blocks) {
                     for (k, b) in (0..BLOCK).zip(bils) {
-                        st.q[0][k] = u32::from(b.qx);
-                        st.q[1][k] = u32::from(b.qy);
+                        st.q[k] = u32::from(b.qx) | (u32::from(b.qy) << 16);
                         let j = (C * b.off as usize).min(lim);
                         let (t, d) = (top.get(j..j + 2 * C), bot.get(j..j + 2 * C));
                         if let (Some(t), Some(d)) = (t, d) {
@@ -468,7 +468,8 @@ const BLOCK: usize = 64;
 
 /// One block of the block path, planar (index `k` = pixel of the block): the source words
 /// of the four taps ([`tap_words`]: `tl, tr` top-left and top-right, `bl, br` bottom), the
-/// mask's four taps as the bytes of one word (`mw`), the fractions `q` (x, y) and the results per channel
+/// mask's four taps as the bytes of one word (`mw`), the fractions `q` (x in the low, y in
+/// the high 16 bits) and the results per channel
 /// (`res[3]`: the mask).
 struct Stage {
     tl: [u32; BLOCK],
@@ -476,7 +477,7 @@ struct Stage {
     bl: [u32; BLOCK],
     br: [u32; BLOCK],
     mw: [u32; BLOCK],
-    q: [[u32; BLOCK]; 2],
+    q: [u32; BLOCK],
     wt: [[u32; BLOCK]; 4],
     res: [[u8; BLOCK]; 4],
 }
@@ -484,7 +485,7 @@ struct Stage {
 impl Default for Stage {
     fn default() -> Self {
         let z = [0u32; BLOCK];
-        Stage { tl: z, tr: z, bl: z, br: z, mw: z, q: [z; 2], wt: [z; 4], res: [[0u8; BLOCK]; 4] }
+        Stage { tl: z, tr: z, bl: z, br: z, mw: z, q: z, wt: [z; 4], res: [[0u8; BLOCK]; 4] }
     }
 }
 
@@ -493,10 +494,10 @@ impl Stage {
     /// over the planes, which the compiler vectorises.
     #[inline(always)]
     fn blend_block<const C: usize>(&mut self, mask: bool) {
-        let [qx, qy] = &self.q;
+        let q = &self.q;
         let [w0, w1, w2, w3] = &mut self.wt;
         for k in 0..BLOCK {
-            [w0[k], w1[k], w2[k], w3[k]] = weights(qx[k], qy[k]);
+            [w0[k], w1[k], w2[k], w3[k]] = weights(q[k] & 0xffff, q[k] >> 16);
         }
         let rb = 8 * right_byte(C);
         for c in 0..C {
