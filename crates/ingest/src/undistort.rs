@@ -68,10 +68,9 @@
 //! Resampling runs in blocks of 64 output pixels (images of at least 2 x 2): the taps of a
 //! block (two pairs of adjacent source pixels per output pixel, all inside the image) are
 //! copied into planes (two 32-bit words per pair for RGB, the mask's four taps in the bytes
-//! of one word), and the weighted sums run over the
-//! planes in branch-free loops that the compiler vectorises (AVX2 through
-//! `geloc_core::simd::dispatch`; integer arithmetic, so the result does not depend on the
-//! path); then the outside runs are zeroed. [`UndistortMap::remap_rgb_and_mask`] resamples
+//! of one word), and the weighted sums run over the planes in branch-free loops that the
+//! compiler vectorises (AVX2 through `geloc_core::simd::dispatch`; integer arithmetic, so
+//! the result does not depend on the path); then the outside runs are zeroed. [`UndistortMap::remap_rgb_and_mask`] resamples
 //! an RGB image and its DSLR mask in the same pass. Smaller images take a checked per-tap
 //! loop with the same arithmetic.
 //!
