@@ -158,7 +158,7 @@ impl<'a> DslrReader<'a> {
                 let (rgb, m) = map
                     .remap_rgb_and_mask(&pixels, &mask.data)
                     .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
-                (encode_png(&rgb, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?, m)
+                (encode_png(rgb, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?, m)
             }
             None => (src, mask.data),
         };
@@ -213,16 +213,9 @@ pub(crate) fn decode_rgb(
     Ok(rgb.into_raw())
 }
 
-/// Encodes RGB8 as PNG.
-pub(crate) fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<RgbImage, ErrorKind> {
-    let mut out = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut out),
-        rgb,
-        w,
-        h,
-        image::ExtendedColorType::Rgb8,
-    )
-    .map_err(|e| ErrorKind::decode("PNG", e))?;
-    Ok(RgbImage { bytes: out, encoding: ImageEncoding::Png })
+/// Encodes RGB8 as PNG (the store's encoder, [`crate::store::rgb::encode_png`]).
+pub(crate) fn encode_png(rgb: Vec<u8>, w: u32, h: u32) -> Result<RgbImage, ErrorKind> {
+    let img = crate::store::rgb::Rgb8 { width: w, height: h, data: rgb };
+    let bytes = crate::store::rgb::encode_png(&img).map_err(|e| ErrorKind::decode("PNG", e))?;
+    Ok(RgbImage { bytes, encoding: ImageEncoding::Png })
 }

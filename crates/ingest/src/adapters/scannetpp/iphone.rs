@@ -208,7 +208,7 @@ impl<'a> IphoneReader<'a> {
                     .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
                 let und =
                     map.remap_u8(&pixels, 3).map_err(|e| Fault::new(&img_path, "bad_image", e))?;
-                encode_png(&und, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?
+                encode_png(und, w, h).map_err(|e| Fault::new(&img_path, "bad_image", e))?
             }
         };
         let depth = match raw_depth(&idir, stem, self.bin.as_ref(), limits)? {
