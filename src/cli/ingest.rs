@@ -89,6 +89,8 @@ pub struct IngestArgs {
 
 /// Run `geloc ingest`.
 pub fn run(args: IngestArgs) -> anyhow::Result<ExitCode> {
+    // Fewer page faults for the MB-sized buffers that pass between threads (module docs).
+    geloc_ingest::alloc::tune_allocator();
     let registry = Registry::builtin();
     if args.list {
         println!("{:<16} {:<6} {:<9} description", "name", "metric", "has_depth");

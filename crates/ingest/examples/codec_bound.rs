@@ -203,6 +203,8 @@ fn process_cpu_s() -> f64 {
 }
 
 fn main() {
+    // The same allocator settings as ingest, so that both measure the same allocator.
+    geloc_ingest::alloc::tune_allocator();
     let mut args = std::env::args().skip(1);
     let (mut root, mut store, mut threads, mut runs) = (None, None, 0usize, 3usize);
     let mut inputs: Option<BTreeSet<PathBuf>> = None;

@@ -13,6 +13,7 @@ use geloc_ingest::Registry;
 use geloc_layouts::LayoutSpec;
 
 fn main() {
+    geloc_ingest::alloc::tune_allocator();
     let a: Vec<String> = std::env::args().skip(1).collect();
     match a.iter().map(String::as_str).collect::<Vec<_>>()[..] {
         ["synth", ds, scenes, frames, out, ref size @ ..] if size.len() <= 1 => {

@@ -1,7 +1,8 @@
 //! `geloc-ingest`: reading the raw releases of the ten training datasets.
 //!
 //! [`adapter`] defines the dataset adapter contract ([`adapter::Adapter`], [`adapter::RawView`],
-//! [`adapter::Registry`]); [`adapters`] holds the built-in adapters.
+//! [`adapter::Registry`]); [`adapters`] holds the built-in adapters; [`alloc`] the allocator
+//! settings an ingest program applies to itself.
 //!
 //! The *file format layer* ([`formats`]) has one module per on-disk
 //! format (COLMAP models, TFRecord + Waymo `Frame` protos, NumPy `.npy`/`.npz`, PFM, LMB
@@ -16,6 +17,7 @@
 
 pub mod adapter;
 pub mod adapters;
+pub mod alloc;
 pub mod error;
 pub mod formats;
 pub mod ingest_log;
