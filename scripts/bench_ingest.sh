@@ -152,7 +152,22 @@ bound_once() { # root store threads pinned(0/1)
 col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
+# "a/b" as "N.NNx", or "n/a" when b is 0 (the kernel's CPU-time split is tick-sampled: a
+# bound of a few ms can show no user time at all).
+ratio_x() { awk -v a="$1" -v b="$2" 'BEGIN { if (b > 0) printf "%.2fx", a / b; else printf "n/a" }'; }
 
+# Synthesises dataset $1's layout into $raw (size $sz) and traces its inputs; on failure prints
+# a skip row padded with the empty cells $2 and returns 1.
+prepare() { # dataset empty-cells
+  raw="$WORK/$1"
+  rm -rf "$raw"
+  sz=$(size_of "$1")
+  if ! synth "$1" "$raw" "$sz" > /dev/null 2>&1; then
+    echo "| $1 | ${sz:-default} | (skipped: \`geloc synth --layout $1\` failed) $2"
+    return 1
+  fi
+  trace_inputs "$1" "$raw"
+}
 # Instruction counts (--instructions): prints "ingest_ir bound_ir".
 instructions() { # dataset root
   rm -rf "$WORK/store"
@@ -174,14 +189,7 @@ if [ "$INSTR" = 1 ]; then
   echo "| dataset | size | views | ingest (Ir) | bound (Ir) | ingest/bound (Ir) |"
   echo "|---|---|---|---|---|---|"
   for ds in "${DATASETS[@]}"; do
-    raw="$WORK/$ds"
-    rm -rf "$raw"
-    sz=$(size_of "$ds")
-    if ! synth "$ds" "$raw" "$sz" > /dev/null 2>&1; then
-      echo "| $ds | ${sz:-default} | (skipped: synth failed) ||||"
-      continue
-    fi
-    trace_inputs "$ds" "$raw"
+    prepare "$ds" "||||" || continue
     read -r ir_i ir_b < <(instructions "$ds" "$raw")
     views=$("$BOUND" --root "$raw" --store "$WORK/store" --threads 1 --runs 1 \
       | sed -n 's/views=\([0-9]*\).*/\1/p')
@@ -203,14 +211,7 @@ echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (vie
   "bound CPU $CORES/1 |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
-  raw="$WORK/$ds"
-  rm -rf "$raw"
-  sz=$(size_of "$ds")
-  if ! synth "$ds" "$raw" "$sz" > /dev/null 2>&1; then
-    echo "| $ds | ${sz:-default} | (skipped: \`geloc synth --layout $ds\` failed) ||||||||||||"
-    continue
-  fi
-  trace_inputs "$ds" "$raw"
+  prepare "$ds" "||||||||||||||" || continue
   # Ingest and bound alternate, so that both see the same load on the machine.
   : > "$WORK/i1"; : > "$WORK/in"; : > "$WORK/b1"; : > "$WORK/bn"
   for _ in $(seq "$RUNS"); do
@@ -226,7 +227,7 @@ for ds in "${DATASETS[@]}"; do
   u_i1=$(col i1 3) s_i1=$(col i1 4) u_b1=$(col b1 3) s_b1=$(col b1 4)
   ms() { awk -v a="$1" -v n="$views" 'BEGIN { printf "%.3f", 1000 * a / n }'; }
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
-    "$(ratio "$c_i1" "$c_b1")x | $(ratio "$u_i1" "$u_b1")x | $(ms "$s_i1") ($(ms "$s_b1")) |" \
+    "$(ratio "$c_i1" "$c_b1")x | $(ratio_x "$u_i1" "$u_b1") | $(ms "$s_i1") ($(ms "$s_b1")) |" \
     "$(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
     "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") | $(ratio "$c_bn" "$c_b1") |"
