@@ -1,0 +1,142 @@
+//! The undistortion map ([`UndistortMap`]): per output pixel, the bilinear sample and the
+//! nearest source pixel of its position in the distorted image, and the runs of output pixels
+//! outside the source (see [`super`] for the rules); nearest-neighbour resampling.
+
+use geloc_core::Intrinsics;
+
+use super::{Lens, SourceRegion, UndistortError, FRAC_BITS, ONE, STORE_SCALE};
+
+/// One output pixel's bilinear sample: the top-left tap `off` (a source pixel index) and the
+/// fractions `qx, qy` in 1/2048 px (`0..=ONE`). A tap on the last column (row), whose
+/// fraction is 0, is stored one column (row) to the left (up) with fraction `ONE`: the same
+/// four integer weights on the same pixels, and all four taps are inside the image (when it
+/// is at least 2 x 2), so sampling needs no per-pixel branch. Outside pixels hold tap 0 and
+/// are zeroed afterwards from [`UndistortMap::outside`].
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Bilinear {
+    pub(super) off: u32,
+    pub(super) qx: u16,
+    pub(super) qy: u16,
+}
+
+/// `near` of a pixel outside the source image.
+pub(super) const NO_SOURCE: u32 = u32::MAX;
+
+/// Per output pixel, where it samples the distorted image (see the module docs).
+#[derive(Debug, Clone)]
+pub struct UndistortMap {
+    /// Output (and source) width.
+    pub width: usize,
+    /// Output (and source) height.
+    pub height: usize,
+    /// Bilinear sample per output pixel.
+    pub(super) bil: Vec<Bilinear>,
+    /// Nearest source pixel per output pixel ([`NO_SOURCE`]: outside).
+    pub(super) near: Vec<u32>,
+    /// Runs `start..end` of output pixels outside the source image, in order.
+    pub(super) outside: Vec<(u32, u32)>,
+}
+
+impl UndistortMap {
+    /// The map from pinhole `k` (output) pixels to `lens` (source) pixels, both
+    /// `width x height` ([`SourceRegion::Closed`]).
+    pub fn new<'a>(lens: impl Into<Lens<'a>>, k: &Intrinsics, width: usize, height: usize) -> Self {
+        let lens = lens.into();
+        Self::from_normalized(k, width, height, SourceRegion::Closed, |a, b| {
+            lens.project_normalized(a, b)
+        })
+    }
+
+    /// The map of output pixel centres `(u, v)` of pinhole `k`, unprojected to normalised
+    /// `(a, b) = ((u - cx) / fx, (v - cy) / fy)`, to the source positions `source(a, b)`
+    /// (called once per pixel, in row-major order); positions outside `region` (or NaN)
+    /// sample nothing.
+    pub fn from_normalized(
+        k: &Intrinsics,
+        width: usize,
+        height: usize,
+        region: SourceRegion,
+        mut source: impl FnMut(f64, f64) -> (f64, f64),
+    ) -> Self {
+        let (wm, hm) = ((width as f64) - 1.0, (height as f64) - 1.0);
+        let inside = |s: f64, m: f64| match region {
+            SourceRegion::Closed => (0.0..=m).contains(&s),
+            SourceRegion::HalfOpen => (0.0..m).contains(&s),
+        };
+        // The normalised x of every column, computed once (the same operations per pixel).
+        let cols: Vec<f64> = (0..width).map(|u| (u as f64 - k.cx) / k.fx).collect();
+        let n = width * height;
+        // Outside pixels keep these: tap 0 (zeroed afterwards) and no nearest pixel.
+        let mut bil = vec![Bilinear { off: 0, qx: 0, qy: 0 }; n];
+        let mut near = vec![NO_SOURCE; n];
+        let mut outside: Vec<(u32, u32)> = Vec::new();
+        let half = 1u16 << FRAC_BITS;
+        // (Pixel indices are u32 and coordinates i32: a larger map samples nothing; the
+        // callers' allocation limits are far below that.)
+        let addressable = n < NO_SOURCE as usize && width.max(height) <= i32::MAX as usize;
+        let rows = bil.chunks_exact_mut(width.max(1)).zip(near.chunks_exact_mut(width.max(1)));
+        for (v, (brow, nrow)) in rows.enumerate() {
+            let b = (v as f64 - k.cy) / k.fy;
+            for (u, ((bo, no), &a)) in brow.iter_mut().zip(nrow.iter_mut()).zip(&cols).enumerate() {
+                let (sx, sy) = source(a, b);
+                if !(inside(sx, wm) && inside(sy, hm) && addressable) {
+                    let i = (v * width + u) as u32;
+                    match outside.last_mut() {
+                        Some(run) if run.1 == i => run.1 = i + 1,
+                        _ => outside.push((i, i + 1)),
+                    }
+                    continue;
+                }
+                // 0 <= s <= size - 1 here, so truncation is `floor` and the casts are exact;
+                // `s - floor(s)` is exact and scaling by a power of two too.
+                // (Through i32, cheaper than a saturating cast to usize: sizes are checked.)
+                let (xi, yi) = (sx as i32, sy as i32);
+                let frac = |s: f64, i: i32| ((s - f64::from(i)) * STORE_SCALE) as i32 as u16;
+                let (fx, fy) = (frac(sx, xi), frac(sy, yi));
+                let (x0, y0) = (xi as usize, yi as usize);
+                // Nearest: `frac >= 1/2` is exact at 1/4096 px.
+                let nx = (x0 + usize::from(fx >= half)).min(width - 1);
+                let ny = (y0 + usize::from(fy >= half)).min(height - 1);
+                *no = (ny * width + nx) as u32;
+                // Half-up round of the 1/4096 fraction to 1/2048: 0..=ONE; ONE only for a
+                // fraction above 1 - 1/4096, whose position is not on the last column / row.
+                let (mut qx, mut qy) = ((fx as u32 + 1) >> 1, (fy as u32 + 1) >> 1);
+                let (mut tx, mut ty) = (x0, y0);
+                if tx + 1 == width && tx > 0 {
+                    (tx, qx) = (tx - 1, ONE);
+                }
+                if ty + 1 == height && ty > 0 {
+                    (ty, qy) = (ty - 1, ONE);
+                }
+                *bo = Bilinear { off: (ty * width + tx) as u32, qx: qx as u16, qy: qy as u16 };
+            }
+        }
+        Self { width, height, bil, near, outside }
+    }
+
+    /// Sets the outside pixels of an output of `channels` values per pixel to 0.
+    pub(super) fn zero_outside<T: Copy + Default>(&self, out: &mut [T], channels: usize) {
+        for &(s, e) in &self.outside {
+            if let Some(run) = out.get_mut(s as usize * channels..e as usize * channels) {
+                run.fill(T::default());
+            }
+        }
+    }
+
+    /// An all-valid mask pushed through the map (0 only outside the source image).
+    pub fn coverage_mask(&self) -> Vec<u8> {
+        self.near.iter().map(|&j| if j == NO_SOURCE { 0 } else { 255 }).collect()
+    }
+
+    /// Resamples per-pixel values by nearest neighbour (`round` of the source position; no
+    /// value is ever interpolated, so depth never blends across an edge); `outside` where the
+    /// source position is outside the image.
+    pub fn remap_nearest<T: Copy>(&self, src: &[T], outside: T) -> Result<Vec<T>, UndistortError> {
+        let expected = self.width * self.height;
+        if src.len() != expected {
+            return Err(UndistortError::BufferSize { got: src.len(), expected });
+        }
+        // `NO_SOURCE` is never a valid index (the map has fewer than 2^32 - 1 pixels).
+        Ok(self.near.iter().map(|&j| src.get(j as usize).copied().unwrap_or(outside)).collect())
+    }
+}
