@@ -37,18 +37,23 @@ impl DepthMap {
             #[inline(always)]
             || {
                 let mut s = Sanitized::default();
-                for block in data.chunks_mut(BLOCK) {
-                    let (mut nf, mut ng) = (0u32, 0u32);
-                    for v in block {
-                        let finite = v.is_finite();
-                        let neg = *v < 0.0; // false for NaN and -0
-                        nf += u32::from(!finite);
-                        ng += u32::from(finite & neg);
-                        *v = if finite & !neg { *v } else { 0.0 };
-                    }
-                    s.non_finite += nf as usize;
-                    s.negative += ng as usize;
-                }
+                // Reading a copy of each block keeps the stores plain (`simd::update_blocks`).
+                crate::simd::update_blocks(
+                    &mut data,
+                    #[inline(always)]
+                    |_, block, old| {
+                        let (mut nf, mut ng) = (0u32, 0u32);
+                        for (v, &x) in block.iter_mut().zip(old) {
+                            let finite = x.is_finite();
+                            let neg = x < 0.0; // false for NaN and -0
+                            nf += u32::from(!finite);
+                            ng += u32::from(finite & neg);
+                            *v = if finite & !neg { x } else { 0.0 };
+                        }
+                        s.non_finite += nf as usize;
+                        s.negative += ng as usize;
+                    },
+                );
                 s
             },
         );

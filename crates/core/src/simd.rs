@@ -31,6 +31,15 @@
 //! ```
 //!
 //! Without the attribute LLVM may keep the closure out of line, compiled for the baseline.
+//!
+//! **In-place updates: [`update_blocks`].** A loop such as
+//! `for v in xs { *v = if keep(*v) { *v } else { 0.0 } }` stores, at each address, a select
+//! between a constant and the value just loaded from that address. With AVX, LLVM's x86
+//! back end turns that into a masked store (`vmaskmovps`: store only the lanes that change),
+//! which AMD Zen cores execute microcoded, far slower than a plain store: such loops took
+//! about 90% of their time on that one instruction (perf, StaticThings3D's background mask).
+//! [`update_blocks`] hands the loop a stack copy of each block to read from, so the stored
+//! value comes from another address and the store stays a plain vector store.
 
 use std::sync::OnceLock;
 
@@ -88,6 +97,24 @@ pub fn force_wide<R>(f: impl FnOnce() -> R) -> Option<R> {
     None
 }
 
+/// Elements per block of [`update_blocks`] (a 1 KiB stack copy for f32: stays in L1).
+pub const UPDATE_BLOCK: usize = 256;
+
+/// Rewrites `data` in place block by block: `f(offset, block, copy)` gets each block of at
+/// most [`UPDATE_BLOCK`] elements starting at element `offset`, and a copy of its old values
+/// to read from, and writes the new values into `block` (module docs: reading the copy keeps
+/// the stores plain on AVX2). Inline it into the caller's [`dispatch`] closure; `f` should be
+/// `#[inline(always)]` too.
+#[inline(always)]
+pub fn update_blocks<T: Copy + Default>(data: &mut [T], mut f: impl FnMut(usize, &mut [T], &[T])) {
+    let mut copy = [T::default(); UPDATE_BLOCK];
+    for (i, block) in data.chunks_mut(UPDATE_BLOCK).enumerate() {
+        let old = &mut copy[..block.len()];
+        old.copy_from_slice(block);
+        f(i * UPDATE_BLOCK, block, old);
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 #[allow(unsafe_code)]
@@ -129,5 +156,24 @@ mod tests {
         if !cpu_has_wide() {
             assert!(!wide_available());
         }
+    }
+
+    #[test]
+    fn update_blocks_sees_old_values_and_offsets() {
+        // 3 full blocks and a partial one; each element becomes old value + its offset.
+        let n = 3 * UPDATE_BLOCK + 17;
+        let mut xs: Vec<u64> = (0..n as u64).map(|i| i * 3).collect();
+        let mut offsets = Vec::new();
+        update_blocks(&mut xs, |off, block, old| {
+            offsets.push((off, block.len()));
+            for (j, (v, &o)) in block.iter_mut().zip(old).enumerate() {
+                *v = o + (off + j) as u64;
+            }
+        });
+        assert!(xs.iter().enumerate().all(|(i, &v)| v == 4 * i as u64));
+        let u = UPDATE_BLOCK;
+        assert_eq!(offsets, vec![(0, u), (u, u), (2 * u, u), (3 * u, 17)]);
+        let mut empty: Vec<f32> = Vec::new();
+        update_blocks(&mut empty, |_, _, _| panic!("no block for an empty slice"));
     }
 }

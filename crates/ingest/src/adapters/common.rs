@@ -338,9 +338,17 @@ fn zero_unkept_pass(
         }
     } else if table[threshold..].iter().all(|&k| k) {
         let t = threshold as u8;
-        for (z, &m) in depth.iter_mut().zip(mask) {
-            *z = bits(*z, m >= t);
-        }
+        // Reading a copy of each block keeps the stores plain (`simd::update_blocks`).
+        geloc_core::simd::update_blocks(
+            depth,
+            #[inline(always)]
+            |off, block, old| {
+                let m = mask.get(off..).unwrap_or(&[]);
+                for ((z, &x), &m) in block.iter_mut().zip(old).zip(m) {
+                    *z = bits(x, m >= t);
+                }
+            },
+        );
     } else {
         for (z, &m) in depth.iter_mut().zip(mask) {
             *z = bits(*z, table[usize::from(m)]);

@@ -221,13 +221,20 @@ fn float3_matrix<const N: usize>(
 /// Zeroes (marks invalid) the depths above `t`: DUSt3R's background mask.
 fn mask_background(depth: &mut [f32], t: f32) {
     // A select and an unconditional store, which the compiler vectorises (a conditional store
-    // stays scalar; AVX2 where the CPU has it); the same values as `if *v > t { *v = 0.0 }`.
+    // stays scalar; AVX2 where the CPU has it), reading a copy of each block so that the store
+    // stays a plain one (`simd::update_blocks`); the same values as `if *v > t { *v = 0.0 }`.
     geloc_core::simd::dispatch(
         #[inline(always)]
         || {
-            for v in depth {
-                *v = if *v > t { 0.0 } else { *v };
-            }
+            geloc_core::simd::update_blocks(
+                depth,
+                #[inline(always)]
+                |_, block, old| {
+                    for (v, &x) in block.iter_mut().zip(old) {
+                        *v = if x > t { 0.0 } else { x };
+                    }
+                },
+            )
         },
     );
 }
