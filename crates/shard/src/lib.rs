@@ -62,6 +62,7 @@ pub mod record;
 pub mod sample;
 pub mod schema;
 pub mod set_writer;
+pub mod sink;
 pub mod view;
 pub mod writeback;
 pub mod writer;

@@ -11,7 +11,9 @@
 //! only the tail left. Durability is unchanged: it still comes from that `fsync`.
 //!
 //! On other systems, and when the call fails (e.g. a file system that does not support it),
-//! it does nothing: the final `fsync` does all the work, as before.
+//! it does nothing: the final `fsync` does all the work, as before. Durable shards written
+//! with direct I/O ([`crate::sink`]) need none of this: their bytes go to the disk as they
+//! are written.
 
 use std::fs::File;
 
@@ -110,15 +112,18 @@ mod tests {
     #[test]
     fn a_durable_shard_is_byte_identical_to_an_unsynced_one() {
         use crate::schema::{FieldSpec, Limits, Schema};
+        use crate::sink::Want;
         use crate::writer::ShardWriter;
         use crate::RecordBuilder;
-        // 24 records of 1 MiB: three writeback requests while the shard streams.
+        // 24 records of 1 MiB: three writeback requests while a buffered durable shard
+        // streams; the direct-I/O shard queues none and is the same file.
         let schema = Schema::new("wb-test", vec![FieldSpec::bytes("blob")]).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let mut files = Vec::new();
-        for fsync in [true, false] {
-            let path = dir.path().join(format!("s-{fsync}.gshd"));
-            let mut w = ShardWriter::create_opts(&path, &schema, Limits::default(), fsync).unwrap();
+        for (fsync, want) in [(true, Want::Writeback), (true, Want::Direct), (false, Want::Plain)] {
+            let path = dir.path().join(format!("s-{want:?}.gshd"));
+            let mut w =
+                ShardWriter::create_with(&path, &schema, Limits::default(), fsync, want).unwrap();
             for i in 0..24u32 {
                 let blob: Vec<u8> =
                     (0..(1u32 << 20)).map(|j| (j.wrapping_mul(i + 7) >> 3) as u8).collect();
@@ -127,15 +132,16 @@ mod tests {
                 w.push(&b.build().unwrap()).unwrap();
             }
             let queued = w.writeback_queued();
-            if fsync && cfg!(target_os = "linux") {
+            if want == Want::Writeback && cfg!(target_os = "linux") {
                 assert!(queued >= 2 * WRITEBACK_CHUNK, "durable writer queued only {queued} bytes");
-            } else {
-                assert_eq!(queued, 0);
+            } else if want != Want::Direct || w.is_direct() {
+                assert_eq!(queued, 0, "{want:?}");
             }
             let summary = w.finish().unwrap();
             files.push((std::fs::read(&path).unwrap(), summary.xxh3));
         }
         assert!(files[0].0.len() > 3 * WRITEBACK_CHUNK as usize);
         assert_eq!(files[0], files[1]);
+        assert_eq!(files[0], files[2]);
     }
 }

@@ -1,11 +1,10 @@
 //! The single-file shard writer: streams records to `<path>.tmp` with bounded memory (only
 //! the index and keys are kept), then appends index, key order, keys and footer, fsyncs and
-//! renames into place (docs/FORMAT.md section 10). A durable writer asks the kernel to start
-//! writing the file to disk as it grows ([`crate::writeback`]), so the final fsync has only the
-//! tail left.
+//! renames into place (docs/FORMAT.md section 10). A durable writer streams the file with
+//! direct I/O where the file system takes it, else asks the kernel to start writing it to disk
+//! as it grows ([`crate::sink`]), so the final fsync has only the tail left.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use xxhash_rust::xxh3::Xxh3;
@@ -15,7 +14,7 @@ use crate::format::{align8, Footer, Header, FOOTER_LEN, INDEX_ENTRY_LEN};
 use crate::reader::IndexEntry;
 use crate::record::{encode, Encoded, OwnedRecord};
 use crate::schema::{Limits, Schema};
-use crate::writeback::Writeback;
+use crate::sink::{Sink, Want};
 
 /// What a finished shard looks like (the manifest entry's facts).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -34,7 +33,7 @@ pub struct ShardSummary {
 pub struct ShardWriter {
     final_path: PathBuf,
     tmp_path: PathBuf,
-    out: Option<BufWriter<File>>,
+    out: Option<Sink>,
     schema: Schema,
     limits: Limits,
     meta: Xxh3,
@@ -44,7 +43,6 @@ pub struct ShardWriter {
     entries: Vec<IndexEntry>,
     keys: Vec<u8>,
     fsync: bool,
-    writeback: Writeback,
 }
 
 impl std::fmt::Debug for ShardWriter {
@@ -81,15 +79,26 @@ impl ShardWriter {
         limits: Limits,
         fsync: bool,
     ) -> Result<Self> {
+        Self::create_with(path, schema, limits, fsync, Want::for_durable(fsync))
+    }
+
+    /// [`ShardWriter::create_opts`] with the way bytes reach the disk chosen by the caller.
+    pub(crate) fn create_with(
+        path: &Path,
+        schema: &Schema,
+        limits: Limits,
+        fsync: bool,
+        want: Want,
+    ) -> Result<Self> {
         schema.validate()?;
         let tmp_path = tmp_path_for(path);
-        let file = File::create(&tmp_path).map_err(|e| ShardError::io(&tmp_path, e))?;
+        let sink = Sink::create(&tmp_path, want)?;
         let json = schema.to_json();
         let header = Header::new(json.len() as u64);
         let mut w = ShardWriter {
             final_path: path.to_path_buf(),
             tmp_path,
-            out: Some(BufWriter::with_capacity(256 << 10, file)),
+            out: Some(sink),
             schema: schema.clone(),
             limits,
             meta: Xxh3::new(),
@@ -99,7 +108,6 @@ impl ShardWriter {
             entries: Vec::new(),
             keys: Vec::new(),
             fsync,
-            writeback: Writeback::default(),
         };
         w.write(&header.encode(), true)?;
         w.write(&json, true)?;
@@ -113,17 +121,12 @@ impl ShardWriter {
             path: self.final_path.clone(),
             detail: "writer already finished".into(),
         })?;
-        out.write_all(b).map_err(|e| ShardError::io(&self.tmp_path, e))?;
+        out.write_all(b)?;
         self.whole.update(b);
         if meta {
             self.meta.update(b);
         }
         self.pos += b.len() as u64;
-        if self.fsync {
-            // What is not in the BufWriter's buffer has been handed to the kernel.
-            let in_kernel = self.pos - out.buffer().len() as u64;
-            self.writeback.advance(out.get_ref(), in_kernel);
-        }
         Ok(())
     }
 
@@ -144,10 +147,16 @@ impl ShardWriter {
         self.pos - self.data_offset
     }
 
-    /// Offset up to which early writeback was requested.
+    /// Offset up to which early writeback was requested (0 when there is none).
     #[cfg(test)]
     pub(crate) fn writeback_queued(&self) -> u64 {
-        self.writeback.queued()
+        self.out.as_ref().map_or(0, Sink::writeback_queued)
+    }
+
+    /// Whether the file is streamed with direct I/O.
+    #[cfg(test)]
+    pub(crate) fn is_direct(&self) -> bool {
+        self.out.as_ref().is_some_and(Sink::is_direct)
     }
 
     /// Encode and append a record; returns its id in this shard.
@@ -255,7 +264,7 @@ impl ShardWriter {
             path: self.final_path.clone(),
             detail: "writer already finished".into(),
         })?;
-        let file = out.into_inner().map_err(|e| ShardError::io(&self.tmp_path, e.into_error()))?;
+        let file = out.finish()?;
         if self.fsync {
             file.sync_all().map_err(|e| ShardError::io(&self.tmp_path, e))?;
         }

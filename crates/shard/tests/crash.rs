@@ -11,9 +11,10 @@ use std::time::{Duration, Instant};
 use geloc_shard::{ReadOptions, ShardReader, ShardSet, MANIFEST_NAME};
 
 const BIN: &str = env!("CARGO_BIN_EXE_geloc-shard-sample");
-// ~100 KB records, ~1 MB shards: larger than the writer's 256 KiB buffer, so a shard in
-// progress is visible on disk as a growing `.tmp`.
-const ARGS: [&str; 6] = ["--records", "40", "--rgb-bytes", "100000", "--target-bytes", "1000000"];
+// ~1 MB records, ~10 MB shards: larger than the writer's 4 MiB direct-I/O staging buffer (and
+// its 256 KiB buffer where it writes through the page cache), so a shard in progress is
+// visible on disk as a growing `.tmp`.
+const ARGS: [&str; 6] = ["--records", "40", "--rgb-bytes", "1000000", "--target-bytes", "10000000"];
 
 fn dir_bytes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     std::fs::read_dir(dir)
