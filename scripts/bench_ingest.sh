@@ -10,7 +10,9 @@
 # CPU time (user + sys: ingest by `perf stat -e task-clock` over the whole process, or
 # /usr/bin/time where perf cannot count, the bound by its own
 # per-thread counters over its timed part), which other load on the machine barely changes;
-# ingest/bound there is the CPU-time ratio (target <= 1.3x). "N cores" runs use every core
+# ingest/bound there is the CPU-time ratio (target <= 1.3x), given as the ratio of the two
+# medians and as the median of the per-run ratios (ingest and bound runs alternate, so each
+# per-run ratio compares runs made moments apart). "N cores" runs use every core
 # (`--threads 0` / `--threads N`) and are wall time, as is the scaling (wall 1 core / wall N
 # cores): those need an idle machine, so the load average is printed before and after.
 #
@@ -29,7 +31,9 @@
 # Env:   CARGO_TARGET_DIR (default ~/.cache/geloc/target), GELOC_BENCH_PROFILE (default
 #        release), BENCH_DIR (default a temporary directory, removed at the end),
 #        GELOC_BENCH_NO_FSYNC=1 (example driver only: ingest without fsync, to measure its share),
-#        GELOC_BENCH_NO_BUILD=1 (use the binaries already under CARGO_TARGET_DIR as they are).
+#        GELOC_BENCH_NO_BUILD=1 (use the binaries already under CARGO_TARGET_DIR as they are),
+#        GELOC_DIRECT_IO=off (ingest writes its durable shards through the page cache instead
+#        of with direct I/O, to measure what direct I/O buys).
 set -euo pipefail
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
@@ -44,7 +48,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,35p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -150,6 +154,10 @@ bound_once() { # root store threads pinned(0/1)
     | sed -n 's/.*median_s=\([0-9.]*\) cpu_s=\([0-9.]*\).*user_s=\([0-9.]*\) sys_s=\([0-9.]*\).*/\1 \2 \3 \4/p'
 }
 col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
+# Median over the runs of (column 2 of file a, run k) / (column 2 of file b, run k): the runs
+# alternate, so each ratio compares an ingest run and a bound run made moments apart, which
+# cancels slow drifts in the machine's speed that the ratio of the two medians keeps.
+pair_ratio() { paste -d' ' "$WORK/$1" "$WORK/$2" | awk '{ if ($6 > 0) printf "%.4f\n", $2 / $6 }' | median; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 # "a/b" as "N.NNx", or "n/a" when b is 0 (the kernel's CPU-time split is tick-sampled: a
@@ -167,6 +175,9 @@ prepare() { # dataset empty-cells
     return 1
   fi
   trace_inputs "$1" "$raw"
+  # The layout writer leaves up to ~1.5 GB of dirty pages: flush them now, so that their
+  # writeback does not overlap the timed runs.
+  sync
 }
 # Instruction counts (--instructions): prints "ingest_ir bound_ir".
 instructions() { # dataset root
@@ -204,14 +215,15 @@ echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | x
   "medians of $RUNS runs; driver: $DRIVER"
 echo
 echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
-  "ingest/bound 1 core (CPU) | user ingest/bound 1 core | sys ms/view ingest (bound) |" \
+  "ingest/bound 1 core (CPU) | median of per-run CPU ratios | user ingest/bound 1 core |" \
+  "sys ms/view ingest (bound) |" \
   "ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
   "bound $CORES cores (views/s) | ingest/bound $CORES cores (wall) |" \
   "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |" \
   "bound CPU $CORES/1 |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
-  prepare "$ds" "||||||||||||||" || continue
+  prepare "$ds" "|||||||||||||||" || continue
   # Ingest and bound alternate, so that both see the same load on the machine.
   : > "$WORK/i1"; : > "$WORK/in"; : > "$WORK/b1"; : > "$WORK/bn"
   for _ in $(seq "$RUNS"); do
@@ -227,7 +239,8 @@ for ds in "${DATASETS[@]}"; do
   u_i1=$(col i1 3) s_i1=$(col i1 4) u_b1=$(col b1 3) s_b1=$(col b1 4)
   ms() { awk -v a="$1" -v n="$views" 'BEGIN { printf "%.3f", 1000 * a / n }'; }
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
-    "$(ratio "$c_i1" "$c_b1")x | $(ratio_x "$u_i1" "$u_b1") | $(ms "$s_i1") ($(ms "$s_b1")) |" \
+    "$(ratio "$c_i1" "$c_b1")x | $(awk -v r="$(pair_ratio i1 b1)" 'BEGIN { printf "%.2fx", r }') |" \
+    "$(ratio_x "$u_i1" "$u_b1") | $(ms "$s_i1") ($(ms "$s_b1")) |" \
     "$(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
     "$(ratio "$w_b1" "$w_bn") | $(ratio "$c_in" "$c_i1") | $(ratio "$c_bn" "$c_b1") |"
