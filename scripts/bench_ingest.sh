@@ -48,7 +48,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,35p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
