@@ -30,6 +30,10 @@ use crate::writeback::Writeback;
 pub const ALIGN: usize = 4096;
 /// Bytes staged per direct write (a multiple of [`ALIGN`]).
 pub const STAGING: usize = 4 << 20;
+/// Capacity of the buffered mode's buffer, and the largest piece the shard writer hands over
+/// at a time: a piece of this size bypasses the buffer (no extra copy), and fits a core's L2
+/// cache for the hash that follows.
+pub const PIECE: usize = 256 << 10;
 
 /// Whether durable files may use direct I/O: not when `GELOC_DIRECT_IO=off` (read once).
 fn direct_allowed() -> bool {
@@ -97,7 +101,7 @@ fn is_einval(e: &std::io::Error) -> bool {
 
 fn buffered(file: File, at: u64, writeback: bool) -> Mode {
     Mode::Buffered {
-        out: BufWriter::with_capacity(256 << 10, file),
+        out: BufWriter::with_capacity(PIECE, file),
         accepted: at,
         writeback: writeback.then(Writeback::default),
     }

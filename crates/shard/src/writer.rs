@@ -121,10 +121,14 @@ impl ShardWriter {
             path: self.final_path.clone(),
             detail: "writer already finished".into(),
         })?;
-        out.write_all(b)?;
-        self.whole.update(b);
-        if meta {
-            self.meta.update(b);
+        // In pieces of at most `sink::PIECE` bytes: each is hashed right after it was copied
+        // out, while it is still in the core's cache (one read from memory instead of two).
+        for piece in b.chunks(crate::sink::PIECE) {
+            out.write_all(piece)?;
+            self.whole.update(piece);
+            if meta {
+                self.meta.update(piece);
+            }
         }
         self.pos += b.len() as u64;
         Ok(())
