@@ -35,6 +35,10 @@ only the scenes with xxh3(\"<dataset>/<scene>\") % N == i are read (store.json r
 partition); `geloc merge ingest` combines the N stores into the single-run store, byte for
 byte.
 
+Environment: GELOC_DIRECT_IO=off writes the shards through the page cache (default: direct
+I/O where the file system takes it, e.g. not on tmpfs); GELOC_SIMD=off runs the baseline
+(non-AVX2) code paths. Neither changes a byte of the store.
+
 Exit codes: 0 ok (skips are counted in the log, not fatal); 1 --dry-run found missing
 scenes or skips; 2 bad usage or input, or --strict stopped at the first skip.";
 
