@@ -28,7 +28,19 @@ impl DepthMap {
     pub fn from_f32(
         width: usize,
         height: usize,
+        data: Vec<f32>,
+    ) -> Result<(Self, Sanitized), CoreError> {
+        Self::from_f32_at_most(width, height, data, f32::INFINITY)
+    }
+
+    /// [`DepthMap::from_f32`], and in the same pass also zeroes (uncounted) the finite values
+    /// above `max`: e.g. StaticThings3D's background, as DUSt3R masks it. `max = inf` is
+    /// `from_f32`.
+    pub fn from_f32_at_most(
+        width: usize,
+        height: usize,
         mut data: Vec<f32>,
+        max: f32,
     ) -> Result<(Self, Sanitized), CoreError> {
         check_len(width, height, data.len())?;
         // Branch-free, with per-block u32 counters, so that the loop vectorises (AVX2 where
@@ -48,7 +60,9 @@ impl DepthMap {
                             let neg = x < 0.0; // false for NaN and -0
                             nf += u32::from(!finite);
                             ng += u32::from(finite & neg);
-                            *v = if finite & !neg { x } else { 0.0 };
+                            // False for NaN: those are dropped as non-finite.
+                            let above = x > max;
+                            *v = if finite & !neg & !above { x } else { 0.0 };
                         }
                         s.non_finite += nf as usize;
                         s.negative += ng as usize;
@@ -368,6 +382,26 @@ mod tests {
             assert_eq!(got.to_bits(), if keep { v.to_bits() } else { 0 });
         }
         assert_eq!(s, want);
+    }
+
+    #[test]
+    fn at_most_also_zeroes_values_above_the_cap_uncounted() {
+        let vals = [1.5f32, -0.0, 0.0, -2.0, f32::NAN, f32::INFINITY, 7.0, 7.000001, 1e-45];
+        let data: Vec<f32> = (0..1003).map(|i| vals[i % vals.len()] * (1 + i % 2) as f32).collect();
+        let (plain, s_plain) = DepthMap::from_f32(1003, 1, data.clone()).unwrap();
+        let (d, s) = DepthMap::from_f32_at_most(1003, 1, data, 7.0).unwrap();
+        // The same counts as from_f32 (the cap is not a sanitising fault)...
+        assert_eq!(s, s_plain);
+        // ... and the plain rule `if v > 7 { 0 }` applied after it, bit for bit.
+        for (got, p) in d.data().iter().zip(plain.data()) {
+            let want = if *p > 7.0 { 0.0 } else { *p };
+            assert_eq!(got.to_bits(), want.to_bits());
+        }
+        assert!(d.data().contains(&7.0) && !d.data().iter().any(|v| *v > 7.0));
+        // An infinite cap is from_f32.
+        let (inf, _) =
+            DepthMap::from_f32_at_most(1003, 1, plain.data().to_vec(), f32::INFINITY).unwrap();
+        assert_eq!(inf, plain);
     }
 
     #[test]

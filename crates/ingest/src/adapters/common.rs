@@ -198,9 +198,21 @@ pub(crate) fn load_rgb_complete(
 /// infinite and negative values are zeroed (counted in the returned total).
 pub(crate) fn depth_f32(
     path: &Path,
+    dims: (usize, usize),
+    size: (u32, u32),
+    data: Vec<f32>,
+) -> Result<(DepthMap, usize), Fault> {
+    depth_f32_at_most(path, dims, size, data, f32::INFINITY)
+}
+
+/// [`depth_f32`] that also zeroes the values above `max`, in the same pass
+/// ([`DepthMap::from_f32_at_most`]; not counted as sanitised).
+pub(crate) fn depth_f32_at_most(
+    path: &Path,
     (dw, dh): (usize, usize),
     (w, h): (u32, u32),
     data: Vec<f32>,
+    max: f32,
 ) -> Result<(DepthMap, usize), Fault> {
     if (dw, dh) != (w as usize, h as usize) {
         return Err(Fault::new(
@@ -209,7 +221,7 @@ pub(crate) fn depth_f32(
             format!("{}: depth is {dw}x{dh}, image is {w}x{h}", path.display()),
         ));
     }
-    let (d, s) = DepthMap::from_f32(dw, dh, data)
+    let (d, s) = DepthMap::from_f32_at_most(dw, dh, data, max)
         .map_err(|e| Fault::new(path, "bad_depth", format!("{}: {e}", path.display())))?;
     Ok((d, s.non_finite + s.negative))
 }

@@ -30,8 +30,8 @@ use geloc_core::Intrinsics;
 use nalgebra::Matrix3;
 
 use super::common::{
-    depth_f32, found_scenes, has_extension, incompatible, load_rgb_complete, npz_f64s, open_npz,
-    scene_ref, send_frames, stems_with_suffix, subdirs, Fault,
+    depth_f32_at_most, found_scenes, has_extension, incompatible, load_rgb_complete, npz_f64s,
+    open_npz, scene_ref, send_frames, stems_with_suffix, subdirs, Fault,
 };
 use crate::adapter::{Adapter, AdapterError, DepthSource, RawView, SceneRef, Sink};
 use crate::formats::float3::read_float3;
@@ -218,27 +218,6 @@ fn float3_matrix<const N: usize>(
     Ok(a.data.iter().map(|&v| f64::from(v)).collect())
 }
 
-/// Zeroes (marks invalid) the depths above `t`: DUSt3R's background mask.
-fn mask_background(depth: &mut [f32], t: f32) {
-    // A select and an unconditional store, which the compiler vectorises (a conditional store
-    // stays scalar; AVX2 where the CPU has it), reading a copy of each block so that the store
-    // stays a plain one (`simd::update_blocks`); the same values as `if *v > t { *v = 0.0 }`.
-    geloc_core::simd::dispatch(
-        #[inline(always)]
-        || {
-            geloc_core::simd::update_blocks(
-                depth,
-                #[inline(always)]
-                |_, block, old| {
-                    for (v, &x) in block.iter_mut().zip(old) {
-                        *v = if x > t { 0.0 } else { x };
-                    }
-                },
-            )
-        },
-    );
-}
-
 impl StaticThings3D {
     fn read_processed(
         &self,
@@ -283,10 +262,10 @@ impl StaticThings3D {
         }
         let exr = crate::formats::exr::read_exr_depth(&depth_path, limits)
             .map_err(|e| Fault::new(&depth_path, "bad_depth", e))?;
-        let (mut depth, _) = depth_f32(&depth_path, (exr.width, exr.height), (w, h), exr.data)?;
-        if let Some(t) = self.background_above {
-            mask_background(depth.data_mut(), t);
-        }
+        // DUSt3R's background mask (depths above the threshold invalid), in the sanitising pass.
+        let cap = self.background_above.unwrap_or(f32::INFINITY);
+        let (depth, _) =
+            depth_f32_at_most(&depth_path, (exr.width, exr.height), (w, h), exr.data, cap)?;
         Ok(RawView {
             dataset: NAME,
             scene: scene.name.clone(),
@@ -348,10 +327,9 @@ impl StaticThings3D {
                 ))
             }
         };
-        let (mut depth, _) = depth_f32(&depth_path, (dw, dh), (w, h), d.data)?;
-        if let Some(t) = self.background_above {
-            mask_background(depth.data_mut(), t);
-        }
+        // DUSt3R's background mask (depths above the threshold invalid), in the sanitising pass.
+        let cap = self.background_above.unwrap_or(f32::INFINITY);
+        let (depth, _) = depth_f32_at_most(&depth_path, (dw, dh), (w, h), d.data, cap)?;
         Ok(RawView {
             dataset: NAME,
             scene: s.clone(),
