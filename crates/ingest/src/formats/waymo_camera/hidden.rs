@@ -16,7 +16,7 @@
 //!   division per depth pixel is needed, and the test is the reference's.
 //! * Pass 1 sets up every triangle once and keeps, per tile of [`TILE`]² pixels, the largest
 //!   of the upper bounds of the `1/z` the triangles touching the tile can write (its corners'
-//!   largest `1/z`, widened by a rigorous rounding margin, `pass1::setup`). A depth whose own
+//!   largest `1/z`, widened by a rigorous rounding margin, `lanes::setup`). A depth whose own
 //!   pixel's bound already keeps it (`pass2::visible_by_bound`: the test is monotone in `q`, and the
 //!   smallest `q` of the neighbourhood is at most the pixel's own) is left as it is: most
 //!   depths lie on the surface they helped build.
@@ -42,6 +42,7 @@ use geloc_core::DepthMap;
 use super::CameraProjection;
 use crate::formats::waymo_lidar::LidarPoints;
 
+mod lanes;
 mod pass1;
 mod pass2;
 #[cfg(test)]
@@ -80,9 +81,10 @@ struct Quad {
 /// Tile side (pixels) of the per-tile bounds.
 const TILE: usize = 4;
 
-/// What `pass1::setup` finds out about a triangle that [`super::raster`] would draw into: its
+/// What `lanes::setup` finds out about a triangle that [`super::raster`] would draw into: its
 /// bounding box `[x0, x1, y0, y1]` (pixels, clipped to the image, inclusive) and an upper
 /// bound of every `1/z` it writes.
+#[cfg(test)]
 #[derive(Debug, Clone, Copy)]
 struct Setup {
     bbox: [usize; 4],

@@ -172,7 +172,7 @@ fn visible_by_bound(d: f64, bound: f64) -> bool {
     }
 }
 
-/// `pass1::setup` then [`draw`].
+/// `lanes::setup` then [`draw`].
 #[cfg(test)]
 pub(super) fn raster_masked(
     inv_buf: &mut [f64],
@@ -181,14 +181,14 @@ pub(super) fn raster_masked(
     t: [[f64; 3]; 3],
     ext: f64,
 ) {
-    if let Some(s) = super::pass1::setup(t, mask.w, h, ext) {
+    if let Some(s) = super::lanes::setup(t, mask.w, h, ext) {
         if any_masked(mask, s.bbox) {
             draw(inv_buf, mask, s.bbox, t);
         }
     }
 }
 
-/// Whether the bounding box `[x0, x1, y0, y1]` of a `pass1::setup` triangle holds a masked pixel
+/// Whether the bounding box `[x0, x1, y0, y1]` of a `lanes::setup` triangle holds a masked pixel
 /// (most triangles have none: found out before any set-up of [`draw`]).
 fn any_masked(mask: &Mask<'_>, bbox: [usize; 4]) -> bool {
     let [xa, xb, y0, y1] = bbox;
@@ -206,7 +206,7 @@ fn any_masked(mask: &Mask<'_>, bbox: [usize; 4]) -> bool {
     (y0..=y1).any(masked)
 }
 
-/// Draws a `pass1::setup` triangle `t` with bounding box `bbox`: `waymo_camera::raster` at the masked pixels of the box only, with the same
+/// Draws a `lanes::setup` triangle `t` with bounding box `bbox`: `waymo_camera::raster` at the masked pixels of the box only, with the same
 /// values per pixel. Exactly the same, not just close: the row-constant products of the edge
 /// functions are hoisted (the same operations on the same operands), and the edge functions
 /// and `1/area` are multiplied by the area's sign `±1` up front. Negation is exact and

@@ -1,6 +1,6 @@
 //! Tests of [`super::remove_hidden_points`] and its passes against the dense reference.
 
-use super::pass1::setup;
+use super::lanes::setup;
 use super::pass2::{raster_masked, Mask};
 use super::*;
 use crate::formats::waymo_camera::{
@@ -11,16 +11,16 @@ use geloc_core::{Intrinsics, WorldFromCam};
 use nalgebra::Point3;
 
 /// splitmix64 in [0, 1).
-struct Rng(u64);
+pub(super) struct Rng(pub(super) u64);
 impl Rng {
-    fn next(&mut self) -> f64 {
+    pub(super) fn next(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+    pub(super) fn range(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * self.next()
     }
 }
@@ -29,7 +29,7 @@ impl Rng {
 /// so edges run through pixel centres, degenerate (collinear or repeated corners),
 /// off-screen, huge (in pixels, or coordinates near `f64::MAX`), or with a NaN or
 /// infinite corner.
-fn triangle(r: &mut Rng, w: f64, h: f64) -> [[f64; 3]; 3] {
+pub(super) fn triangle(r: &mut Rng, w: f64, h: f64) -> [[f64; 3]; 3] {
     let kind = (r.next() * 9.0) as usize;
     let corner = |r: &mut Rng| {
         let (u, v) = (r.range(-3.0, w + 3.0), r.range(-3.0, h + 3.0));
