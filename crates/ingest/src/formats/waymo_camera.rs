@@ -161,7 +161,6 @@ pub fn project_points_into(
     let (trx, try_, trz) = (tr[0], tr[1], tr[2]);
     let (wm, hm) = (w as f64 - 1.0, h as f64 - 1.0);
     let (wf, hf) = (w as f64, h as f64);
-    let w32 = w as u32;
     proj.width = w;
     proj.height = h;
     let n = points.len();
@@ -198,11 +197,15 @@ pub fn project_points_into(
                     | (if v > hm { OUT_BOTTOM } else { 0 });
                 code[i] = if front { out } else { OUT_BEHIND };
                 // As in the plain loop: `floor(a)` is in `[0, W)` exactly when `a` is (NaN
-                // fails), and there it is `a` truncated; the saturating conversions give any
-                // value elsewhere, which is not used.
+                // fails), and there it is `a` truncated. The pixel index is computed in
+                // floats without a conversion instruction (which does not vectorise well):
+                // `floor` of a value in `[0, 2^52)` by [`floor_nonneg`], then `b W + a`
+                // (exact: an integer below `2^32`), whose low 32 bits after adding `2^52` are
+                // the integer. Elsewhere the value is not used.
                 let (a, b) = (u + 0.5, v + 0.5);
                 let inside = front & (a >= 0.0) & (a < wf) & (b >= 0.0) & (b < hf);
-                let at = (b as i32 as u32).wrapping_mul(w32).wrapping_add(a as i32 as u32);
+                let at_f = floor_nonneg(b) * wf + floor_nonneg(a);
+                let at = (at_f + TWO_52).to_bits() as u32;
                 pixel[i] = if inside { at } else { NO_HIT };
                 z[i] = qz as f32;
             }
@@ -213,6 +216,22 @@ pub fn project_points_into(
         if p != NO_HIT {
             hits.push((p as usize, zf));
         }
+    }
+}
+
+/// `2^52`: a float in `[2^52, 2^53)` has integer spacing.
+const TWO_52: f64 = 4_503_599_627_370_496.0;
+
+/// `x.floor()` for `0 <= x < 2^52` (any value elsewhere, NaN included), in float
+/// arithmetic only: `(x + 2^52) - 2^52` is `x` rounded to the nearest integer, moved down by
+/// one where that is above `x`.
+#[inline(always)]
+fn floor_nonneg(x: f64) -> f64 {
+    let r = (x + TWO_52) - TWO_52;
+    if r > x {
+        r - 1.0
+    } else {
+        r
     }
 }
 
