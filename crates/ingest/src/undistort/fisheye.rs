@@ -43,8 +43,24 @@ impl Fisheye {
 
     /// Pixel of the normalised pinhole coordinates `(a, b) = (x / z, y / z)`, `z > 0`.
     pub fn project_normalized(&self, a: f64, b: f64) -> (f64, f64) {
+        self.project_scaled(a, b, self.radial_scale(a, b))
+    }
+
+    /// The factor `theta_d / r` of [`Fisheye::project_normalized`] (1 on the axis). It
+    /// depends on `a` and `b` only through `hypot(a, b)`, so it is the same (bit for bit) at
+    /// `(+-a, +-b)`.
+    pub(super) fn radial_scale(&self, a: f64, b: f64) -> f64 {
         let r = a.hypot(b);
-        let s = if r < 1e-15 { 1.0 } else { self.theta_d(r.atan()) / r };
+        if r < 1e-15 {
+            1.0
+        } else {
+            self.theta_d(r.atan()) / r
+        }
+    }
+
+    /// [`Fisheye::project_normalized`] given its [`Fisheye::radial_scale`] `s`.
+    #[inline]
+    pub(super) fn project_scaled(&self, a: f64, b: f64, s: f64) -> (f64, f64) {
         (self.fx * s * a + self.cx, self.fy * s * b + self.cy)
     }
 

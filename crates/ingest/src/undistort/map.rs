@@ -4,7 +4,7 @@
 
 use geloc_core::Intrinsics;
 
-use super::{Lens, SourceRegion, UndistortError, FRAC_BITS, ONE, STORE_SCALE};
+use super::{Fisheye, Lens, SourceRegion, UndistortError, FRAC_BITS, ONE, STORE_SCALE};
 
 /// One output pixel's bilinear sample: the top-left tap `off` (a source pixel index) and the
 /// fractions `qx, qy` in 1/2048 px (`0..=ONE`). A tap on the last column (row), whose
@@ -42,9 +42,59 @@ impl UndistortMap {
     /// `width x height` ([`SourceRegion::Closed`]).
     pub fn new<'a>(lens: impl Into<Lens<'a>>, k: &Intrinsics, width: usize, height: usize) -> Self {
         let lens = lens.into();
+        if let Lens::Fisheye(f) = lens {
+            if let Some(map) = Self::fisheye_mirrored(f, k, width, height) {
+                return map;
+            }
+        }
         Self::from_normalized(k, width, height, SourceRegion::Closed, |a, b| {
             lens.project_normalized(a, b)
         })
+    }
+
+    /// [`UndistortMap::new`] of a fisheye lens whose pinhole `k` is centred, so that the
+    /// normalised coordinates of column `W - 1 - u` (row `H - 1 - v`) are exactly those of
+    /// column `u` (row `v`) negated (checked; `None` otherwise): the radial scale
+    /// ([`Fisheye::radial_scale`], the costly part: `hypot`, `atan`) is the same at the four
+    /// mirrored pixels, so it is computed for one quadrant and reused; every position is then
+    /// the same as [`Fisheye::project_normalized`]'s, bit for bit.
+    pub(super) fn fisheye_mirrored(
+        f: &Fisheye,
+        k: &Intrinsics,
+        width: usize,
+        height: usize,
+    ) -> Option<Self> {
+        let mirrored = |n: usize, c: f64, fl: f64| {
+            let x = |i: usize| (i as f64 - c) / fl;
+            // (As values: the middle column of an odd width is 0 = -0, its own mirror.)
+            (0..n).all(|i| x(i) == -x(n - 1 - i))
+        };
+        if width == 0 || !(mirrored(width, k.cx, k.fx) && mirrored(height, k.cy, k.fy)) {
+            return None;
+        }
+        let half = width.div_ceil(2);
+        // Scales of the pixels `u <= W - 1 - u`, `v <= H - 1 - v`, row-major: each is pushed
+        // when that pixel is reached, before any of its mirror images.
+        let mut scales: Vec<f64> = Vec::with_capacity(half * height.div_ceil(2));
+        let (mut u, mut v) = (0usize, 0usize);
+        Some(Self::from_normalized(k, width, height, SourceRegion::Closed, |a, b| {
+            let i = v.min(height - 1 - v) * half + u.min(width - 1 - u);
+            let s = match scales.get(i) {
+                Some(&s) => s,
+                None => {
+                    let s = f.radial_scale(a, b);
+                    if i == scales.len() {
+                        scales.push(s);
+                    }
+                    s
+                }
+            };
+            u += 1;
+            if u == width {
+                (u, v) = (0, v + 1);
+            }
+            f.project_scaled(a, b, s)
+        }))
     }
 
     /// The map of output pixel centres `(u, v)` of pinhole `k`, unprojected to normalised
@@ -70,15 +120,21 @@ impl UndistortMap {
         let mut bil = vec![Bilinear { off: 0, qx: 0, qy: 0 }; n];
         let mut near = vec![NO_SOURCE; n];
         let mut outside: Vec<(u32, u32)> = Vec::new();
-        let half = 1u16 << FRAC_BITS;
+        let half = 1u32 << FRAC_BITS;
         // (Pixel indices are u32 and coordinates i32: a larger map samples nothing; the
         // callers' allocation limits are far below that.)
         let addressable = n < NO_SOURCE as usize && width.max(height) <= i32::MAX as usize;
         let rows = bil.chunks_exact_mut(width.max(1)).zip(near.chunks_exact_mut(width.max(1)));
+        // The source positions of one row: computed first, then converted (two simple loops).
+        let mut pos: Vec<(f64, f64)> = Vec::with_capacity(width);
+        let last = (width.saturating_sub(1), height.saturating_sub(1));
         for (v, (brow, nrow)) in rows.enumerate() {
             let b = (v as f64 - k.cy) / k.fy;
-            for (u, ((bo, no), &a)) in brow.iter_mut().zip(nrow.iter_mut()).zip(&cols).enumerate() {
-                let (sx, sy) = source(a, b);
+            pos.clear();
+            pos.extend(cols.iter().map(|&a| source(a, b)));
+            for (u, ((bo, no), &(sx, sy))) in
+                brow.iter_mut().zip(nrow.iter_mut()).zip(&pos).enumerate()
+            {
                 if !(inside(sx, wm) && inside(sy, hm) && addressable) {
                     let i = (v * width + u) as u32;
                     match outside.last_mut() {
@@ -87,25 +143,26 @@ impl UndistortMap {
                     }
                     continue;
                 }
-                // 0 <= s <= size - 1 here, so truncation is `floor` and the casts are exact;
-                // `s - floor(s)` is exact and scaling by a power of two too.
-                // (Through i32, cheaper than a saturating cast to usize: sizes are checked.)
-                let (xi, yi) = (sx as i32, sy as i32);
-                let frac = |s: f64, i: i32| ((s - f64::from(i)) * STORE_SCALE) as i32 as u16;
-                let (fx, fy) = (frac(sx, xi), frac(sy, yi));
-                let (x0, y0) = (xi as usize, yi as usize);
+                // 0 <= s <= size - 1 here: `s * 4096` is exact (a power of two) and its
+                // truncation is `4096 floor(s) + trunc(4096 (s - floor(s)))` (the integer part
+                // times 4096 is an integer; `s - floor(s)` is exact), i.e. the pixel and the
+                // fraction in 1/4096 px, from one conversion.
+                let (tx, ty) = ((sx * STORE_SCALE) as i64, (sy * STORE_SCALE) as i64);
+                let (x0, y0) = ((tx >> (FRAC_BITS + 1)) as usize, (ty >> (FRAC_BITS + 1)) as usize);
+                let mask = (1i64 << (FRAC_BITS + 1)) - 1;
+                let (fx, fy) = ((tx & mask) as u32, (ty & mask) as u32);
                 // Nearest: `frac >= 1/2` is exact at 1/4096 px.
-                let nx = (x0 + usize::from(fx >= half)).min(width - 1);
-                let ny = (y0 + usize::from(fy >= half)).min(height - 1);
+                let nx = (x0 + usize::from(fx >= half)).min(last.0);
+                let ny = (y0 + usize::from(fy >= half)).min(last.1);
                 *no = (ny * width + nx) as u32;
                 // Half-up round of the 1/4096 fraction to 1/2048: 0..=ONE; ONE only for a
                 // fraction above 1 - 1/4096, whose position is not on the last column / row.
-                let (mut qx, mut qy) = ((fx as u32 + 1) >> 1, (fy as u32 + 1) >> 1);
+                let (mut qx, mut qy) = ((fx + 1) >> 1, (fy + 1) >> 1);
                 let (mut tx, mut ty) = (x0, y0);
-                if tx + 1 == width && tx > 0 {
+                if tx == last.0 && tx > 0 {
                     (tx, qx) = (tx - 1, ONE);
                 }
-                if ty + 1 == height && ty > 0 {
+                if ty == last.1 && ty > 0 {
                     (ty, qy) = (ty - 1, ONE);
                 }
                 *bo = Bilinear { off: (ty * width + tx) as u32, qx: qx as u16, qy: qy as u16 };

@@ -24,15 +24,19 @@ impl UndistortMap {
         if src.len() != expected {
             return Err(UndistortError::BufferSize { got: src.len(), expected });
         }
-        let mut out = vec![0u8; expected];
         let fast = match channels {
-            1 => self.remap_blocks::<1, false>(src, &mut out, &[], &mut []),
-            3 => self.remap_blocks::<3, false>(src, &mut out, &[], &mut []),
-            _ => false,
+            1 => self.remap_blocks::<1, false>(src, &[]),
+            3 => self.remap_blocks::<3, false>(src, &[]),
+            _ => None,
         };
-        if !fast {
-            self.remap_general(src, channels, &mut out);
-        }
+        let mut out = match fast {
+            Some((out, _)) => out,
+            None => {
+                let mut out = vec![0u8; expected];
+                self.remap_general(src, channels, &mut out);
+                out
+            }
+        };
         self.zero_outside(&mut out, channels);
         Ok(out)
     }
@@ -52,12 +56,16 @@ impl UndistortMap {
         if mask.len() != n {
             return Err(UndistortError::BufferSize { got: mask.len(), expected: n });
         }
-        let (mut out, mut m) = (vec![0u8; 3 * n], vec![0u8; n]);
-        if !self.remap_blocks::<3, true>(rgb, &mut out, mask, &mut m) {
-            self.remap_general(rgb, 3, &mut out);
-            self.remap_general(mask, 1, &mut m);
-            threshold_mask(&mut m);
-        }
+        let (mut out, mut m) = match self.remap_blocks::<3, true>(rgb, mask) {
+            Some(r) => r,
+            None => {
+                let (mut out, mut m) = (vec![0u8; 3 * n], vec![0u8; n]);
+                self.remap_general(rgb, 3, &mut out);
+                self.remap_general(mask, 1, &mut m);
+                threshold_mask(&mut m);
+                (out, m)
+            }
+        };
         self.zero_outside(&mut out, 3);
         self.zero_outside(&mut m, 1);
         Ok((out, m))
@@ -81,88 +89,79 @@ impl UndistortMap {
     }
 
     /// The block path of [`UndistortMap::remap_u8`] for `C` channels (and, when `M`, of
-    /// [`UndistortMap::remap_mask`] of `mask` into `mask_out` in the same pass; outside pixels
-    /// are left to the caller):
-    /// per [`BLOCK`] output pixels, the four taps of every channel are copied into planes
-    /// (scalar: the taps are two pairs of adjacent source pixels, all inside the image), and
-    /// the weighted sums run over the planes, a branch-free loop that the compiler vectorises
-    /// (eight pixels per AVX2 instruction through [`geloc_core::simd::dispatch`]). `false`
-    /// (nothing written) for images narrower or lower than 2 pixels, whose taps are not all
-    /// inside.
+    /// [`UndistortMap::remap_mask`] of `mask`, in the same pass): the resampled image (and
+    /// mask), outside pixels not yet zeroed. Per [`BLOCK`] output pixels the taps of every
+    /// pixel are copied into planes (scalar, one range check per pixel: the 8 source bytes
+    /// from the top-left tap and the 8 from the bottom-left one hold both taps of the row; the
+    /// mask's four taps go into the bytes of one word), the words of each tap are cut out of
+    /// those planes, and the weighted sums run over the planes; those are branch-free loops
+    /// that the compiler vectorises (eight pixels per AVX2 instruction through
+    /// [`geloc_core::simd::dispatch`]). `None` for images narrower or lower than 2 pixels,
+    /// whose taps are not all inside.
     fn remap_blocks<const C: usize, const M: bool>(
         &self,
         src: &[u8],
-        out: &mut [u8],
         mask: &[u8],
-        mask_out: &mut [u8],
-    ) -> bool {
+    ) -> Option<(Vec<u8>, Vec<u8>)> {
         let (w, h) = (self.width, self.height);
         let n = w * h;
-        let row = C * w;
-        if w < 2 || h < 2 || !(C == 1 || C == 3) || src.len() != C * n || out.len() != C * n {
-            return false;
+        if w < 2 || h < 2 || !(C == 1 || C == 3) || src.len() != C * n {
+            return None;
         }
-        if M && (mask.len() != n || mask_out.len() != n) {
-            return false;
+        if M && mask.len() != n {
+            return None;
         }
-        // With the image at least 2 x 2, every stored tap satisfies `off + w + 1 < n`, so
-        // these clamps never change an offset; they only let each copy need no other check.
-        let (Some(lim), Some(mlim)) = ((C * n).checked_sub(row + 2 * C), n.checked_sub(w + 2))
-        else {
-            return false;
-        };
-        // The sources of the top and the bottom taps, cut so that an offset `<= lim` (`mlim`)
-        // has its 2 C (2) bytes in both.
-        let (Some(top), Some(bot)) = (src.get(..lim + 2 * C), src.get(row..row + lim + 2 * C))
-        else {
-            return false;
-        };
-        let (mtop, mbot) = if M {
-            match (mask.get(..mlim + 2), mask.get(w..w + mlim + 2)) {
-                (Some(t), Some(b)) => (t, b),
-                _ => return false,
-            }
-        } else {
-            (&[][..], &[][..])
-        };
+        let w32 = u32::try_from(w).ok()?;
         geloc_core::simd::dispatch(
             #[inline(always)]
             || {
                 let mut st = Stage::default();
-                let out_blocks = out.chunks_mut(BLOCK * C);
-                let mut mask_blocks = mask_out.chunks_mut(BLOCK);
-                for (bils, o) in self.bil.chunks(BLOCK).zip(out_blocks) {
-                    for (k, b) in (0..BLOCK).zip(bils) {
-                        st.q[k] = u32::from(b.qx) | (u32::from(b.qy) << 16);
-                        let j = (C * b.off as usize).min(lim);
-                        let (t, d) = (top.get(j..j + 2 * C), bot.get(j..j + 2 * C));
-                        if let (Some(t), Some(d)) = (t, d) {
-                            [st.tl[k], st.tr[k]] = tap_words(t);
-                            [st.bl[k], st.br[k]] = tap_words(d);
+                // Whole blocks, flattened at the end (no zeroing or copying of the output).
+                let nblocks = n.div_ceil(BLOCK);
+                let mut out: Vec<[u8; 3 * BLOCK]> = Vec::with_capacity(nblocks);
+                let mut mask_out: Vec<[u8; BLOCK]> =
+                    Vec::with_capacity(if M { nblocks } else { 0 });
+                // The last block is padded with tap 0 (inside: the image is at least 2 x 2).
+                let pad = Bilinear { off: 0, qx: 0, qy: 0 };
+                for bils in self.bil.chunks(BLOCK) {
+                    let mut block = [pad; BLOCK];
+                    let block = match <&[Bilinear; BLOCK]>::try_from(bils) {
+                        Ok(full) => full,
+                        Err(_) => {
+                            block.iter_mut().zip(bils).for_each(|(d, s)| *d = *s);
+                            &block
                         }
-                        if M {
-                            let j = (b.off as usize).min(mlim);
-                            let (t, d) = (mtop.get(j..j + 2), mbot.get(j..j + 2));
-                            if let (Some(&[t0, t1]), Some(&[d0, d1])) = (t, d) {
-                                st.mw[k] = u32::from_le_bytes([t0, t1, d0, d1]);
-                            }
-                        }
-                    }
+                    };
+                    st.gather::<C, M>(block, src, mask, w32);
+                    st.split::<C>();
                     st.blend_block::<C>(M);
-                    for (k, px) in (0..BLOCK).zip(o.chunks_exact_mut(C)) {
-                        for (c, v) in px.iter_mut().enumerate() {
+                    let mut px = [0u8; 3 * BLOCK];
+                    for (k, p) in px.chunks_exact_mut(C).enumerate().take(BLOCK) {
+                        for (c, v) in p.iter_mut().enumerate() {
                             *v = st.res[c][k];
                         }
                     }
-                    if let Some(mo) = mask_blocks.next().filter(|_| M) {
-                        for (o, &v) in mo.iter_mut().zip(&st.res[3]) {
+                    out.push(px);
+                    if M {
+                        let mut mb = [0u8; BLOCK];
+                        for (o, &v) in mb.iter_mut().zip(&st.res[3]) {
                             *o = if v < 255 { 0 } else { 255 };
                         }
+                        mask_out.push(mb);
                     }
                 }
+                // (C < 3: each block's image bytes are the first C * BLOCK of its array.)
+                let mut out = if C == 3 {
+                    out.into_flattened()
+                } else {
+                    out.iter().flat_map(|b| b.iter().take(C * BLOCK)).copied().collect()
+                };
+                out.truncate(C * n);
+                let mut mask_out = mask_out.into_flattened();
+                mask_out.truncate(if M { n } else { 0 });
+                Some((out, mask_out))
             },
-        );
-        true
+        )
     }
 
     /// Resamples an anonymisation mask: 255 where valid, 0 where any anonymised weight
@@ -177,12 +176,15 @@ impl UndistortMap {
 /// Output pixels per block of [`UndistortMap::remap_u8`]'s block path.
 const BLOCK: usize = 64;
 
-/// One block of the block path, planar (index `k` = pixel of the block): the source words
-/// of the four taps ([`tap_words`]: `tl, tr` top-left and top-right, `bl, br` bottom), the
-/// mask's four taps as the bytes of one word (`mw`), the fractions `q` (x in the low, y in
-/// the high 16 bits) and the results per channel
-/// (`res[3]`: the mask).
+/// One block of the block path, planar (index `k` = pixel of the block): the 8 source bytes
+/// from the top-left and from the bottom-left tap (`top`, `bot`, little-endian), the words of
+/// the four taps cut from them (`tl, tr` top-left and top-right, `bl, br` bottom: channel `c`
+/// in byte `c`), the mask's four taps as the bytes of one word (`mw`), the fractions `q` (x in
+/// the low, y in the high 16 bits), the four weights and the results per channel (`res[3]`:
+/// the mask).
 struct Stage {
+    top: [u64; BLOCK],
+    bot: [u64; BLOCK],
     tl: [u32; BLOCK],
     tr: [u32; BLOCK],
     bl: [u32; BLOCK],
@@ -195,12 +197,82 @@ struct Stage {
 
 impl Default for Stage {
     fn default() -> Self {
-        let z = [0u32; BLOCK];
-        Stage { tl: z, tr: z, bl: z, br: z, mw: z, q: z, wt: [z; 4], res: [[0u8; BLOCK]; 4] }
+        let (z, z64) = ([0u32; BLOCK], [0u64; BLOCK]);
+        Stage {
+            top: z64,
+            bot: z64,
+            tl: z,
+            tr: z,
+            bl: z,
+            br: z,
+            mw: z,
+            q: z,
+            wt: [z; 4],
+            res: [[0u8; BLOCK]; 4],
+        }
     }
 }
 
+/// The little-endian word of (at most) 8 bytes.
+#[inline(always)]
+fn word8(p: &[u8]) -> u64 {
+    let mut b = [0u8; 8];
+    b.iter_mut().zip(p).for_each(|(d, s)| *d = *s);
+    u64::from_le_bytes(b)
+}
+
+/// The 8-byte words from `j` and from `j + row` of `src` where they run past its end (the
+/// bytes there are; rare: taps at the end of the image).
+#[cold]
+fn near_end(src: &[u8], j: usize, row: usize) -> (u64, u64) {
+    let at = |i: usize| word8(src.get(i..).unwrap_or_default());
+    (at(j), at(j + row))
+}
+
 impl Stage {
+    /// Copies the taps of the block's pixels `bils` into the planes from `src` (`C` channels,
+    /// `w` pixels per row) and `mask` (when `M`). Every tap of a map of an image of at least
+    /// 2 x 2 is inside; the 8-byte reads of a tap near the end of `src` take the bytes there
+    /// are. (A mask tap that were not inside would keep the previous block's word, and its
+    /// pixel is an outside one, zeroed afterwards.)
+    #[inline(never)]
+    fn gather<const C: usize, const M: bool>(
+        &mut self,
+        bils: &[Bilinear; BLOCK],
+        src: &[u8],
+        mask: &[u8],
+        w: u32,
+    ) {
+        // (From u32s: the sums below cannot overflow, and the slices cut from `src` and `mask`
+        // have the lengths `row + 8` and `w + 2` that the indexing in them needs.)
+        let (wm, row) = (w as usize, C * w as usize);
+        for (k, b) in bils.iter().enumerate() {
+            self.q[k] = u32::from(b.qx) | (u32::from(b.qy) << 16);
+            let off = b.off as usize;
+            let j = C * off;
+            (self.top[k], self.bot[k]) = match src.get(j..j + row + 8) {
+                Some(p) => (word8(&p[..8]), word8(&p[row..row + 8])),
+                None => near_end(src, j, row),
+            };
+            if M {
+                if let Some(p) = mask.get(off..off + wm + 2) {
+                    self.mw[k] = u32::from_le_bytes([p[0], p[1], p[wm], p[wm + 1]]);
+                }
+            }
+        }
+    }
+
+    /// Cuts the words of the four taps out of the staged 8-byte reads (the right tap's
+    /// channels start at byte `C`).
+    #[inline(always)]
+    fn split<const C: usize>(&mut self) {
+        let s = 8 * C as u32;
+        for k in 0..BLOCK {
+            (self.tl[k], self.tr[k]) = (self.top[k] as u32, (self.top[k] >> s) as u32);
+            (self.bl[k], self.br[k]) = (self.bot[k] as u32, (self.bot[k] >> s) as u32);
+        }
+    }
+
     /// The weighted sums of the staged block, `C` channels (and the mask): branch-free loops
     /// over the planes, which the compiler vectorises.
     #[inline(always)]
@@ -210,43 +282,14 @@ impl Stage {
         for k in 0..BLOCK {
             [w0[k], w1[k], w2[k], w3[k]] = weights(q[k] & 0xffff, q[k] >> 16);
         }
-        let rb = 8 * right_byte(C);
+        let words = [&self.tl, &self.tr, &self.bl, &self.br];
         for c in 0..C {
-            let words = [&self.tl, &self.tr, &self.bl, &self.br];
             let l = 8 * c as u32;
-            blend(words, [l, l + rb, l, l + rb], &self.wt, &mut self.res[c]);
+            blend(words, [l; 4], &self.wt, &mut self.res[c]);
         }
         if mask {
-            let words = [&self.mw; 4];
-            blend(words, [0, 8, 16, 24], &self.wt, &mut self.res[3]);
+            blend([&self.mw; 4], [0, 8, 16, 24], &self.wt, &mut self.res[3]);
         }
-    }
-}
-
-/// The source words of a pair of adjacent taps (`p`: their `2 C` bytes, C = 1 or 3): channel
-/// `c` of the left tap is byte `c` of the first word, of the right tap byte
-/// [`right_byte`]`(C) + c` of the second (for C = 3 the words are bytes 0..4 and 2..6, two
-/// loads).
-#[inline(always)]
-fn tap_words(p: &[u8]) -> [u32; 2] {
-    if p.len() == 6 {
-        if let (Some(a), Some(b)) = (p.first_chunk::<4>(), p.last_chunk::<4>()) {
-            return [u32::from_le_bytes(*a), u32::from_le_bytes(*b)];
-        }
-    }
-    match *p {
-        [a, b] => [u32::from(a), u32::from(b)],
-        _ => [0, 0],
-    }
-}
-
-/// Byte of channel 0 of the right tap in its [`tap_words`] word.
-#[inline(always)]
-const fn right_byte(channels: usize) -> u32 {
-    if channels == 3 {
-        1
-    } else {
-        0
     }
 }
 

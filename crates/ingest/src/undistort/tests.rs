@@ -134,3 +134,46 @@ fn remaps_equal_the_rule_on_random_maps_and_borders() {
     // Outside pixels, inside ones and ones on the last column / row were all exercised.
     assert!(checked.iter().all(|&n| n > 50), "{checked:?}");
 }
+
+/// A map's bilinear samples, nearest pixels and outside runs.
+type Fields = (Vec<(u32, u16, u16)>, Vec<u32>, Vec<(u32, u32)>);
+
+/// The fields of a map, comparable.
+fn fields(m: &UndistortMap) -> Fields {
+    let bil = m.bil.iter().map(|b| (b.off, b.qx, b.qy)).collect();
+    (bil, m.near.clone(), m.outside.clone())
+}
+
+#[test]
+fn fisheye_map_from_one_quadrant_equals_the_per_pixel_projection() {
+    // Even and odd sizes, lenses whose image is cropped and ones that leave an outside border.
+    let lenses = [
+        Fisheye { fx: 358.4, fy: 356.6, cx: 321.3, cy: 212.3, k: [0.03, -0.012, 0.004, -6e-4] },
+        Fisheye { fx: 90.0, fy: 95.0, cx: 30.2, cy: 20.9, k: [-0.2, 0.05, 0.0, 0.0] },
+    ];
+    let mut mirrored = 0;
+    for f in &lenses {
+        for (w, h) in [(64, 43), (61, 40), (7, 5), (2, 2), (1, 3)] {
+            let k = pinhole_for_fisheye(f, w, h).unwrap_or(Intrinsics {
+                fx: 40.0,
+                fy: 41.0,
+                cx: (w as f64 - 1.0) / 2.0,
+                cy: (h as f64 - 1.0) / 2.0,
+            });
+            let fast = UndistortMap::new(f, &k, w, h);
+            let plain = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |a, b| {
+                f.project_normalized(a, b)
+            });
+            assert_eq!(fields(&fast), fields(&plain), "{w}x{h} {f:?}");
+            mirrored += usize::from(UndistortMap::fisheye_mirrored(f, &k, w, h).is_some());
+        }
+        // A principal point off the centre takes the per-pixel path, with the same result.
+        let k = Intrinsics { fx: 40.0, fy: 41.0, cx: 30.25, cy: 20.0 };
+        assert!(UndistortMap::fisheye_mirrored(f, &k, 61, 40).is_none());
+        let plain = UndistortMap::from_normalized(&k, 61, 40, SourceRegion::Closed, |a, b| {
+            f.project_normalized(a, b)
+        });
+        assert_eq!(fields(&UndistortMap::new(f, &k, 61, 40)), fields(&plain));
+    }
+    assert!(mirrored >= 8, "{mirrored}");
+}
