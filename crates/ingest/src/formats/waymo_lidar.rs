@@ -35,7 +35,35 @@ pub struct LidarPoints {
 }
 
 /// A pose-image value's bits and its rotation and translation (`None`: unusable values).
-type PoseCacheEntry = ([u32; 6], Option<(Matrix3<f64>, Vector3<f64>)>);
+type PoseCacheEntry = ([u32; 6], Option<Rt>);
+
+/// A rigid transform as plain arrays: rotation rows `r` and translation `t`.
+#[derive(Debug, Clone, Copy)]
+struct Rt {
+    r: [[f64; 3]; 3],
+    t: [f64; 3],
+}
+
+impl Rt {
+    /// The rotation and translation of a rigid 4x4.
+    fn of(m: &Matrix4<f64>) -> Self {
+        let row = |k: usize| [m[(k, 0)], m[(k, 1)], m[(k, 2)]];
+        Rt { r: [row(0), row(1), row(2)], t: [m[(0, 3)], m[(1, 3)], m[(2, 3)]] }
+    }
+
+    /// `R x + t` with the operations of nalgebra's `Matrix3 * Vector3 + Vector3` (its
+    /// product accumulates column by column: `(r0 x0 + r1 x1) + r2 x2` per row, then `+ t`),
+    /// so the same bits.
+    #[inline(always)]
+    fn apply(&self, x: [f64; 3]) -> [f64; 3] {
+        let (r, t) = (&self.r, &self.t);
+        [
+            r[0][0] * x[0] + r[0][1] * x[1] + r[0][2] * x[2] + t[0],
+            r[1][0] * x[0] + r[1][1] * x[1] + r[1][2] * x[2] + t[1],
+            r[2][0] * x[0] + r[2][1] * x[1] + r[2][2] * x[2] + t[2],
+        ]
+    }
+}
 
 /// Which point each range-image cell produced.
 #[derive(Debug, Clone, Default)]
@@ -190,8 +218,7 @@ pub fn frame_points_into(
         } else {
             None
         };
-        let er: Matrix3<f64> = ext.fixed_view::<3, 3>(0, 0).into();
-        let et: Vector3<f64> = ext.fixed_view::<3, 1>(0, 3).into();
+        let ext_rt = Rt::of(&ext);
         let az_corr = ext[(1, 0)].atan2(ext[(0, 0)]);
         let (sin_az, cos_az): (Vec<f64>, Vec<f64>) = (0..w)
             .map(|j| {
@@ -213,10 +240,7 @@ pub fn frame_points_into(
         grid.width = w;
         grid.cells.clear();
         grid.cells.resize(h * w, None);
-        let split = |m: Matrix4<f64>| -> (Matrix3<f64>, Vector3<f64>) {
-            (m.fixed_view::<3, 3>(0, 0).into(), m.fixed_view::<3, 1>(0, 3).into())
-        };
-        let frame_rt = frame_pose.map(split);
+        let frame_rt = frame_pose.map(|m| Rt::of(&m));
         // The pose of the last cell seen in each column, keyed by its six values' bits: the
         // lasers fire a column at once, so a column's cells share one pose and its sines and
         // cosines are computed once (the same values, so the same points).
@@ -229,8 +253,7 @@ pub fn frame_points_into(
                 if !r.is_finite() || r <= 0.0 {
                     continue;
                 }
-                let p_s = Vector3::new(cos_az[j] * ci * r, sin_az[j] * ci * r, si * r);
-                let p_v = er * p_s + et;
+                let p_v = ext_rt.apply([cos_az[j] * ci * r, sin_az[j] * ci * r, si * r]);
                 let pose = match (&pose_image, frame_rt) {
                     (Some(pv), _) => {
                         let Some(vals) = pv.get(cell * 6..cell * 6 + 6) else { continue };
@@ -241,7 +264,7 @@ pub fn frame_points_into(
                         match col_pose.get_mut(j) {
                             Some(Some((k, rt))) if *k == key => *rt,
                             Some(slot) => {
-                                let rt = pose_from_rpy_xyz(vals).map(split);
+                                let rt = pose_from_rpy_xyz(vals).map(|m| Rt::of(&m));
                                 *slot = Some((key, rt));
                                 rt
                             }
@@ -250,11 +273,12 @@ pub fn frame_points_into(
                     }
                     (None, rt) => rt,
                 };
-                let Some((pr, pt)) = pose else { continue };
+                let Some(pose) = pose else { continue };
                 let idx = u32::try_from(out.points.len())
                     .map_err(|_| ErrorKind::Invalid("more than 2^32 lidar points".into()))?;
                 grid.cells[cell] = Some((idx, r as f32));
-                out.points.push(Point3::from(pr * p_v + pt));
+                let [x, y, z] = pose.apply(p_v);
+                out.points.push(Point3::new(x, y, z));
             }
         }
         out.lasers_used += 1;
