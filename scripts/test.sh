@@ -6,6 +6,12 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/geloc/target}"
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
+# The Rust integration tests write their fixtures with the dataset's own kind of writer
+# (numpy, h5py, gzip+json from Python), so the venv comes first.
+if [ -d tests/python ]; then
+  echo "== python venv (numpy, h5py, maturin; the geloc package)"
+  bash scripts/py_env.sh
+fi
 echo "== cargo fmt"
 cargo fmt --all --check
 echo "== cargo clippy"
@@ -17,7 +23,6 @@ bash scripts/fuzz.sh --check
 
 if [ -d tests/python ]; then
   echo "== python tests"
-  bash scripts/py_env.sh
   # The CLI binary `cargo test` just built (tests/python/test_py_cli.py runs it).
   export GELOC_BIN="$CARGO_TARGET_DIR/debug/geloc"
   "$HOME/.cache/geloc/venv/bin/python" -m pytest -q tests/python

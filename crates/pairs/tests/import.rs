@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Mutex;
 
 use geloc_ingest::Limits;
 use geloc_pairs::import::{
@@ -12,6 +13,9 @@ use geloc_pairs::import::{
 use geloc_pairs::table::{read_table, write_table};
 
 fn python() -> PathBuf {
+    // The tests of this file run in parallel: one of them creates the venv, the others wait.
+    static VENV: Mutex<()> = Mutex::new(());
+    let _guard = VENV.lock().unwrap_or_else(|e| e.into_inner());
     let home = std::env::var_os("HOME").unwrap();
     let py = PathBuf::from(home).join(".cache/geloc/venv/bin/python");
     if !py.exists() {
