@@ -116,27 +116,35 @@ pub(super) fn setup_lanes(
     }
 }
 
+/// The smallest of three values by plain compares (selects, so the lane loops stay
+/// branch-free; with a NaN argument it returns what those compares give, not `f64::min`'s
+/// answer, in the lanes and in the reference alike).
+#[inline(always)]
+fn min3(a: f64, b: f64, c: f64) -> f64 {
+    let m = if b < a { b } else { a };
+    if c < m {
+        c
+    } else {
+        m
+    }
+}
+
+/// The largest of three values by plain compares, as [`min3`].
+#[inline(always)]
+fn max3(a: f64, b: f64, c: f64) -> f64 {
+    let m = if b > a { b } else { a };
+    if c > m {
+        c
+    } else {
+        m
+    }
+}
+
 /// The branch-free body of [`setup`] (the image's last column and row `(wm, hm)`): whether
 /// it keeps the triangle, its box and its bound.
 #[inline(always)]
 fn set_up(t: [[f64; 3]; 3], (wm, hm): (f64, f64), max_extent: f64) -> (bool, [f64; 4], f64) {
     let sum = t[0][0] + t[0][1] + t[1][0] + t[1][1] + t[2][0] + t[2][1];
-    let min3 = |a: f64, b: f64, c: f64| {
-        let m = if b < a { b } else { a };
-        if c < m {
-            c
-        } else {
-            m
-        }
-    };
-    let max3 = |a: f64, b: f64, c: f64| {
-        let m = if b > a { b } else { a };
-        if c > m {
-            c
-        } else {
-            m
-        }
-    };
     let (umin, umax) = (min3(t[0][0], t[1][0], t[2][0]), max3(t[0][0], t[1][0], t[2][0]));
     let (vmin, vmax) = (min3(t[0][1], t[1][1], t[2][1]), max3(t[0][1], t[1][1], t[2][1]));
     let large = (umax - umin > max_extent) | (vmax - vmin > max_extent);
@@ -176,22 +184,6 @@ pub(super) fn setup(t: [[f64; 3]; 3], w: usize, h: usize, max_extent: f64) -> Op
     if !sum.is_finite() {
         return None;
     }
-    let min3 = |a: f64, b: f64, c: f64| {
-        let m = if b < a { b } else { a };
-        if c < m {
-            c
-        } else {
-            m
-        }
-    };
-    let max3 = |a: f64, b: f64, c: f64| {
-        let m = if b > a { b } else { a };
-        if c > m {
-            c
-        } else {
-            m
-        }
-    };
     let (umin, umax) = (min3(t[0][0], t[1][0], t[2][0]), max3(t[0][0], t[1][0], t[2][0]));
     let (vmin, vmax) = (min3(t[0][1], t[1][1], t[2][1]), max3(t[0][1], t[1][1], t[2][1]));
     if umax - umin > max_extent || vmax - vmin > max_extent {
