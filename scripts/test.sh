@@ -25,5 +25,5 @@ if [ -d tests/python ]; then
   echo "== python tests"
   # The CLI binary `cargo test` just built (tests/python/test_py_cli.py runs it).
   export GELOC_BIN="$CARGO_TARGET_DIR/debug/geloc"
-  "$HOME/.cache/geloc/venv/bin/python" -m pytest -q tests/python
+  "${GELOC_VENV:-$HOME/.cache/geloc/venv}/bin/python" -m pytest -q tests/python
 fi

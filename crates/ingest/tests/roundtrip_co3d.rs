@@ -64,10 +64,7 @@ fn co3d_set_lists_are_read() {
 /// An annotation file written by Python's gzip + json (the reference writer) is read the same.
 #[test]
 fn co3d_python_written_annotations() {
-    let py = std::env::var("HOME").map(|h| format!("{h}/.cache/geloc/venv/bin/python")).unwrap();
-    if !Path::new(&py).exists() {
-        panic!("python venv missing: run `bash scripts/py_env.sh`");
-    }
+    let py = common::venv_python();
     let dir = tempfile::tempdir().unwrap();
     write_layout(dir.path(), 1, 4);
     let fa = dir.path().join("teddybear/frame_annotations.jgz");

@@ -19,10 +19,8 @@ fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     geloc_layouts::get("megadepth").unwrap().write(&spec, dir).unwrap();
 }
 
-fn python() -> String {
-    let py = format!("{}/.cache/geloc/venv/bin/python", std::env::var("HOME").unwrap());
-    assert!(Path::new(&py).exists(), "python venv missing: run `bash scripts/py_env.sh`");
-    py
+fn python() -> std::path::PathBuf {
+    common::venv_python()
 }
 
 #[test]

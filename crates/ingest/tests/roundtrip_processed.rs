@@ -165,8 +165,7 @@ impl Builder<'_> {
     fn write_npz(&self) {
         let spec_path = self.root.join("npz_spec.json");
         std::fs::write(&spec_path, serde_json::to_vec(&self.spec).unwrap()).unwrap();
-        let py = format!("{}/.cache/geloc/venv/bin/python", std::env::var("HOME").unwrap());
-        assert!(Path::new(&py).exists(), "python venv missing: run `bash scripts/py_env.sh`");
+        let py = common::venv_python();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/write_npz.py");
         let st = std::process::Command::new(py).arg(script).arg(&spec_path).status().unwrap();
         assert!(st.success(), "numpy writer failed");
@@ -272,7 +271,7 @@ fn processed_bad_input() {
         json!([{"path": npz2, "arrays": {"camera_intrinsics": arr("<f4", &[3, 3], &[1.0; 9])}}]);
     let spec_path = dir.path().join("bad_spec.json");
     std::fs::write(&spec_path, serde_json::to_vec(&spec).unwrap()).unwrap();
-    let py = format!("{}/.cache/geloc/venv/bin/python", std::env::var("HOME").unwrap());
+    let py = common::venv_python();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/write_npz.py");
     assert!(std::process::Command::new(py).arg(script).arg(&spec_path).status().unwrap().success());
     std::fs::remove_file(&spec_path).unwrap();

@@ -1,6 +1,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! Pair-file import against fixtures written by numpy at test time, in each upstream layout
-//! (python from ~/.cache/geloc/venv, created by scripts/py_env.sh when missing).
+//! (python from $GELOC_VENV, default ~/.cache/geloc/venv, created by scripts/py_env.sh when
+//! missing).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -16,8 +17,10 @@ fn python() -> PathBuf {
     // The tests of this file run in parallel: one of them creates the venv, the others wait.
     static VENV: Mutex<()> = Mutex::new(());
     let _guard = VENV.lock().unwrap_or_else(|e| e.into_inner());
-    let home = std::env::var_os("HOME").unwrap();
-    let py = PathBuf::from(home).join(".cache/geloc/venv/bin/python");
+    let venv = std::env::var_os("GELOC_VENV").map(PathBuf::from).unwrap_or_else(|| {
+        PathBuf::from(std::env::var_os("HOME").unwrap()).join(".cache/geloc/venv")
+    });
+    let py = venv.join("bin/python");
     if !py.exists() {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
         let ok = Command::new("bash").arg("scripts/py_env.sh").current_dir(root).status().unwrap();

@@ -245,6 +245,18 @@ pub fn cross_frame(views: &[RawView]) -> (f64, usize) {
     (errs[errs.len() / 2], errs.len())
 }
 
+/// The Python of the test venv (`$GELOC_VENV`, default `~/.cache/geloc/venv`, as
+/// `scripts/py_env.sh` creates it), whose numpy, h5py and gzip write the reference fixtures;
+/// a missing venv is a failure that says how to create it.
+pub fn venv_python() -> PathBuf {
+    let venv = std::env::var_os("GELOC_VENV").map(PathBuf::from).unwrap_or_else(|| {
+        PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/geloc/venv")
+    });
+    let py = venv.join("bin/python");
+    assert!(py.exists(), "python venv missing at {}: run `bash scripts/py_env.sh`", py.display());
+    py
+}
+
 /// A fresh temporary directory.
 pub fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
