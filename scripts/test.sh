@@ -8,10 +8,8 @@ export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
 # The Rust integration tests write their fixtures with the dataset's own kind of writer
 # (numpy, h5py, gzip+json from Python), so the venv comes first.
-if [ -d tests/python ]; then
-  echo "== python venv (numpy, h5py, maturin; the geloc package)"
-  bash scripts/py_env.sh
-fi
+echo "== python venv (numpy, h5py, maturin; the geloc package)"
+bash scripts/py_env.sh
 echo "== cargo fmt"
 cargo fmt --all --check
 echo "== cargo clippy"

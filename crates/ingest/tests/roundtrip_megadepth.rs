@@ -19,10 +19,6 @@ fn write_layout(dir: &Path, scenes: usize, frames: usize) {
     geloc_layouts::get("megadepth").unwrap().write(&spec, dir).unwrap();
 }
 
-fn python() -> std::path::PathBuf {
-    common::venv_python()
-}
-
 #[test]
 fn megadepth_round_trip_text_and_binary_models() {
     let dir = tempfile::tempdir().unwrap();
@@ -66,7 +62,7 @@ fn megadepth_h5py_written_depth() {
     let scene = a.list_scenes(dir.path(), &Limits::default()).unwrap().remove(0);
     let before = read_scene(&a, &scene).views;
     let depths = dir.path().join("0001/dense0/depths");
-    let status = std::process::Command::new(python())
+    let status = std::process::Command::new(common::venv_python())
         .arg("-c")
         .arg(
             "import h5py, sys, glob, numpy as np\n\
