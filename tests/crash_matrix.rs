@@ -95,7 +95,7 @@ enum Trigger {
     /// prints no progress).
     AfterMs(u64),
     /// A file ending with the suffix, written by this run (modified after it started), has
-    /// at least `n` bytes.
+    /// at least `n` bytes (the run writes through the page cache: see [`kill_at`]).
     TmpBytes(&'static str, u64),
 }
 
@@ -122,8 +122,16 @@ impl Trigger {
 /// whether the child was killed.
 fn kill_at(args: &[&str], out: &Path, trigger: Trigger) -> (Vec<String>, bool) {
     let start = SystemTime::now();
-    let mut child =
-        Command::new(BIN).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut cmd = Command::new(BIN);
+    if matches!(trigger, Trigger::TmpBytes(..)) {
+        // With direct I/O a durable shard's bytes reach its file in 4 MiB steps or at its
+        // end, just before the rename, so a small shard is never seen half-written: these
+        // points kill a run of the page-cache path (`GELOC_DIRECT_IO=off`, what file systems
+        // without `O_DIRECT` get), whose file grows as it is written. The other points kill
+        // direct-I/O runs, and every resume runs in the default mode.
+        cmd.env("GELOC_DIRECT_IO", "off");
+    }
+    let mut child = cmd.args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let lines = Arc::new(AtomicUsize::new(0));
     let stderr = child.stderr.take().unwrap();
     let prefix = match trigger {
