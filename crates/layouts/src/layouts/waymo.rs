@@ -59,12 +59,16 @@ pub const CAMERAS: usize = 5;
 /// TOP lidar beams (range image rows), as Waymo's.
 pub const TOP_ROWS: usize = 64;
 
+/// Columns of the release's TOP lidar range images.
+pub const TOP_COLUMNS: usize = 2650;
+
 /// TOP lidar range image rows and columns for camera images `width` pixels wide: Waymo's 64
-/// beams, and its 2650 columns scaled from DUSt3R's 512-pixel processed width
-/// (`ceil(2650 width / 512)`, at least 360): the same lidar points per image pixel as
-/// DUSt3R's Waymo data at any synthetic image size.
+/// beams, and its [`TOP_COLUMNS`] scaled from DUSt3R's 512-pixel processed width
+/// (`ceil(2650 width / 512)`, at least 360), so that images up to DUSt3R's size get as many
+/// lidar points per image pixel as DUSt3R's Waymo data; wider images (the release's cameras
+/// are 1920 pixels wide) get the release's 2650 columns, as a real segment has, and no more.
 pub fn top_shape(width: usize) -> (usize, usize) {
-    (TOP_ROWS, (2650 * width).div_ceil(512).max(360))
+    (TOP_ROWS, (TOP_COLUMNS * width).div_ceil(512).clamp(360, TOP_COLUMNS))
 }
 /// FRONT lidar range image rows and columns.
 pub const FRONT_SHAPE: (usize, usize) = (16, 240);
@@ -489,6 +493,15 @@ mod tests {
         }
         assert!((a - x).abs() < 1e-12 && (b - y).abs() < 1e-12);
         assert!((xd - x).abs() > 1e-3, "the distortion is not negligible");
+    }
+
+    #[test]
+    fn top_lidar_has_dust3r_density_up_to_512_pixels_and_the_release_columns_beyond() {
+        assert_eq!(top_shape(48), (64, 360));
+        assert_eq!(top_shape(192), (64, 994));
+        assert_eq!(top_shape(512), (64, 2650));
+        assert_eq!(top_shape(960), (64, 2650));
+        assert_eq!(top_shape(1920), (64, 2650));
     }
 
     #[test]
