@@ -24,8 +24,9 @@
 # Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--size SIZE]
 #                                    [--driver bin|example] [--instructions] [DATASET ...]
 #        (defaults: 8 scenes x 16 frames, 3 runs, all datasets; SIZE = `default` (each layout
-#        writer's small default), `real` (each dataset's typical release size, see REAL_SIZE
-#        below) or WxH for every dataset; --driver example runs the same library calls
+#        writer's small default), `real` (each dataset's typical release size, see
+#        real_size below, and for Waymo release-like segments, see shape_of) or WxH for
+#        every dataset; --driver example runs the same library calls
 #        through crates/ingest/examples/ingest_run.rs instead of the `geloc` binary, which
 #        needs fewer crates built)
 # Env:   CARGO_TARGET_DIR (default ~/.cache/geloc/target), GELOC_BENCH_PROFILE (default
@@ -48,7 +49,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,37p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -57,16 +58,29 @@ done
 
 # Typical image size of each release (datasets.md): ARKitScenes lowres_wide 256x192,
 # BlendedMVS low-res 768x576, Habitat renders 512x512, RealEstate10K frames 640x360,
-# StaticThings3D 960x540; Waymo 960x640 (half its 1920x1280 front camera, to keep the run
-# short: its lidar projection and undistortion scale with the pixels); CO3D (portrait),
-# MegaDepth, ScanNet++ and WildRGB-D vary per sequence and get a VGA-class size.
+# StaticThings3D 960x540; Waymo 1920x1280 (its front cameras; the writer gives all five that
+# size, the release's side cameras are 1920x886), with the release's 64 x 2650 TOP lidar
+# (the writer's rule beyond 512 px); CO3D (portrait), MegaDepth, ScanNet++ and WildRGB-D vary
+# per sequence and get a VGA-class size.
 real_size() {
   case "$1" in
     arkitscenes) echo 256x192 ;; blendedmvs) echo 768x576 ;; co3d) echo 480x640 ;;
     habitat) echo 512x512 ;; megadepth) echo 1024x768 ;; realestate10k) echo 640x360 ;;
-    scannetpp) echo 640x480 ;; staticthings3d) echo 960x540 ;; waymo) echo 960x640 ;;
+    scannetpp) echo 640x480 ;; staticthings3d) echo 960x540 ;; waymo) echo 1920x1280 ;;
     wildrgbd) echo 640x480 ;; *) echo "" ;;
   esac
+}
+# Scenes and frames per scene of a dataset's run ("S F"). With --size real, Waymo gets
+# segments of F time steps (5 F views: a release segment has about 199 steps of five
+# cameras) and S / 4 of them (at least 2): the same number of views as S scenes of F frames
+# would give, but each segment's set-up (five undistortion maps, built once per segment) is
+# shared by 4x more views, closer to a release segment, which shares it by 50x more.
+shape_of() { # dataset -> "scenes frames"
+  if [ "$SIZE" = real ] && [ "$1" = waymo ]; then
+    echo "$(( SCENES / 4 > 2 ? SCENES / 4 : 2 )) $(( FRAMES * 5 ))"
+  else
+    echo "$SCENES $FRAMES"
+  fi
 }
 size_of() { # dataset -> "" (layout default) or WxH
   case "$SIZE" in
@@ -76,6 +90,9 @@ size_of() { # dataset -> "" (layout default) or WxH
   esac
 }
 
+WAYMO_SHAPE=""
+[ "$SIZE" != real ] || WAYMO_SHAPE=" (waymo: $(shape_of waymo | sed 's/ / segments x /') views)"
+
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
 BOUND="$CARGO_TARGET_DIR/$dir/examples/codec_bound"
 build() { [ -n "${GELOC_BENCH_NO_BUILD:-}" ] || (cd "$ROOT" && cargo build --quiet --profile "$PROFILE" "$@"); }
@@ -83,16 +100,17 @@ if [ "$DRIVER" = bin ]; then
   build --bin geloc
   GELOC="$CARGO_TARGET_DIR/$dir/geloc"
   synth() { # dataset out [WxH]
-    local sz=()
+    local sz=() sf
     [ -z "${3:-}" ] || sz=(--width "${3%x*}" --height "${3#*x}")
-    "$GELOC" synth --layout "$1" --scenes "$SCENES" --frames "$FRAMES" --seed 1 "${sz[@]}" \
+    read -r -a sf < <(shape_of "$1")
+    "$GELOC" synth --layout "$1" --scenes "${sf[0]}" --frames "${sf[1]}" --seed 1 "${sz[@]}" \
       --out "$2"
   }
   ingest_argv() { ARGV=("$GELOC" ingest --dataset "$1" --root "$2" --out "$3" --threads "$4" --quiet); }
 else
   build -p geloc-ingest --example ingest_run
   RUN="$CARGO_TARGET_DIR/$dir/examples/ingest_run"
-  synth() { "$RUN" synth "$1" "$SCENES" "$FRAMES" "$2" ${3:+"$3"}; }
+  synth() { local sf; read -r -a sf < <(shape_of "$1"); "$RUN" synth "$1" "${sf[@]}" "$2" ${3:+"$3"}; }
   ingest_argv() { ARGV=("$RUN" ingest "$1" "$2" "$3" "$4"); }
 fi
 build -p geloc-ingest --example codec_bound
@@ -194,7 +212,7 @@ instructions() { # dataset root
 }
 if [ "$INSTR" = 1 ]; then
   command -v valgrind > /dev/null || { echo "--instructions needs valgrind" >&2; exit 2; }
-  echo "instructions (callgrind, 1 thread); $SCENES scenes x $FRAMES frames; size: $SIZE;" \
+  echo "instructions (callgrind, 1 thread); $SCENES scenes x $FRAMES frames$WAYMO_SHAPE; size: $SIZE;" \
     "driver: $DRIVER"
   echo
   echo "| dataset | size | views | ingest (Ir) | bound (Ir) | ingest/bound (Ir) |"
@@ -211,7 +229,7 @@ if [ "$INSTR" = 1 ]; then
 fi
 
 echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs);" \
-  "uptime at start: $(uptime); $SCENES scenes x $FRAMES frames; size: $SIZE;" \
+  "uptime at start: $(uptime); $SCENES scenes x $FRAMES frames$WAYMO_SHAPE; size: $SIZE;" \
   "medians of $RUNS runs; driver: $DRIVER"
 echo
 echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
