@@ -5,7 +5,8 @@
 //!
 //! * inputs: every depth-like file under the root is read and decoded with ingest's own
 //!   decoders (16-bit grey PNG: depth; 8-bit grey PNG: masks; EXR; MegaDepth HDF5; PFM;
-//!   `.float3`; `.npy`; ScanNet++ `depth.bin` and mesh PLY; CO3D `.jgz` gunzipped); Waymo
+//!   `.float3`; `.npy`; ScanNet++ `depth.bin`, only the frames of the stored iPhone views, as
+//!   ingest decodes only the frames it uses, and mesh PLY; CO3D `.jgz` gunzipped); Waymo
 //!   TFRecord segments are read frame by frame (protobuf) and their first-return range images
 //!   and range-image poses inflated; colour images are read (their bytes are stored
 //!   untouched) and decoded only when the stored image differs from the source bytes (a
@@ -55,7 +56,7 @@ enum Work {
     ReencodeBytes(Vec<u8>, RgbEncoding),
     /// A stored depth map (f32 little-endian bytes) to compress.
     Depth(Vec<u8>),
-    /// A ScanNet++ `depth.bin` and its frames to decode (every frame of the file).
+    /// A ScanNet++ `depth.bin` and the frames of it to decode (those of the stored views).
     DepthBin(PathBuf, Vec<usize>),
 }
 
@@ -94,6 +95,14 @@ fn tfrecord_work(p: &Path, limits: &Limits) -> usize {
         }
     }
     n.max(frames.len())
+}
+
+/// `<scene>/iphone/depth.bin` of a ScanNet++ iPhone image `<scene>/iphone/rgb/<frame>.jpg`.
+fn iphone_depth_bin(src: &Path) -> Option<PathBuf> {
+    let rgb = src.parent()?;
+    let iphone = rgb.parent()?;
+    let named = |p: &Path, n: &str| p.file_name().is_some_and(|f| f == n);
+    (named(rgb, "rgb") && named(iphone, "iphone")).then(|| iphone.join("depth.bin"))
 }
 
 /// A container file's bytes and the offsets of its first two bytes' pairs that can start an
@@ -229,11 +238,19 @@ fn main() {
     let mut sources = BTreeSet::new();
     let mut containers: BTreeMap<PathBuf, Container> = BTreeMap::new();
     let mut views = 0usize;
+    // ScanNet++ iPhone views: per `iphone/depth.bin`, the video frames that were stored (the
+    // only frames of the file that ingest decodes; it skips the others' compressed bytes).
+    let mut bin_frames: BTreeMap<PathBuf, BTreeSet<usize>> = BTreeMap::new();
     for v in reader.iter() {
         let v = v.unwrap();
         views += 1;
         let src = root.join(&v.source);
         sources.insert(src.clone());
+        if let Some(bin) = iphone_depth_bin(&src) {
+            let stem = src.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+            let index = stem.strip_prefix("frame_").and_then(|d| d.parse::<usize>().ok());
+            bin_frames.entry(bin).or_default().extend(index);
+        }
         let is_image = src.extension().is_some_and(|e| {
             let e = e.to_string_lossy().to_ascii_lowercase();
             matches!(e.as_str(), "jpg" | "jpeg" | "png")
@@ -272,8 +289,9 @@ fn main() {
             "png" => std::fs::read(&f).is_ok_and(|b| is_grey_png(&b)),
             "bin" => {
                 let b = std::fs::read(&f).unwrap();
-                if let Ok(d) = depth_bin::parse_depth_bin(&b, &[], &limits) {
-                    work.push(Work::DepthBin(f.clone(), (0..d.frame_count).collect()));
+                if depth_bin::parse_depth_bin(&b, &[], &limits).is_ok() {
+                    let frames = bin_frames.get(&f).map(|s| s.iter().copied().collect());
+                    work.push(Work::DepthBin(f.clone(), frames.unwrap_or_default()));
                 }
                 false
             }
