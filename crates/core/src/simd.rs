@@ -1,21 +1,24 @@
-//! Run-time CPU dispatch for hot loops: [`dispatch`] runs a closure compiled for AVX2 + FMA
-//! (x86-64) when the CPU has them, and the baseline build otherwise.
+//! Run-time CPU dispatch for hot loops: [`dispatch`] runs a closure compiled for AVX-512 (x86-64
+//! with AVX-512 F, BW, VL, DQ and CD) or for AVX2 + FMA when the CPU has them, and the
+//! baseline build otherwise.
 //!
 //! The release build targets baseline x86-64 (SSE2), so that one binary runs on every node of
 //! a cluster. Loops that the compiler vectorises (f64 edge functions of the rasteriser,
-//! projections, depth sanitising) run up to twice as wide with AVX2. [`dispatch`] gives them
-//! that width without a second binary: the closure is inlined into a function compiled with
-//! `#[target_feature(enable = "avx2,fma,...")]`, so its body (and every `#[inline]` helper it
+//! projections, depth sanitising, the bilinear remap's weighted sums) run two to four times as
+//! wide on the wide paths. [`dispatch`] gives them that width without a second binary: the
+//! closure is inlined into a function compiled with `#[target_feature(enable =
+//! "avx2,fma,...")]` (or that and `avx512f,...`), so its body (and every `#[inline]` helper it
 //! calls) is code-generated for those features.
 //!
 //! **Results do not depend on the path.** Rust never contracts `a * b + c` into a fused
 //! multiply-add and never reassociates floating-point arithmetic, so enabling FMA or wider
 //! vectors changes only the instructions, not one rounding: every f32 / f64 result is
-//! bit-identical on both paths (tests compare them; callers whose output lands in a store
+//! bit-identical on every path (tests compare them; callers whose output lands in a store
 //! test that too). Integer code is identical by construction.
 //!
-//! `GELOC_SIMD=off` (read once per process) forces the baseline path, for debugging and for
-//! measuring what the wide path buys.
+//! `GELOC_SIMD` (read once per process) caps the path: `off` forces the baseline, `avx2` the
+//! AVX2 path at most, for debugging and for measuring what each path buys. (valgrind does not
+//! run AVX-512 code: under it, use `GELOC_SIMD=avx2`.)
 //!
 //! Only code *inlined* into the dispatching function gets the features, so mark the closure
 //! `#[inline(always)]` (an attribute on a closure argument is stable Rust) and keep the hot
@@ -43,14 +46,46 @@
 
 use std::sync::OnceLock;
 
-/// Whether the wide (AVX2 + FMA) path is used: the CPU has the features and `GELOC_SIMD` is not
-/// `off`.
-pub fn wide_available() -> bool {
-    static WIDE: OnceLock<bool> = OnceLock::new();
-    *WIDE.get_or_init(|| {
-        let off = std::env::var("GELOC_SIMD").is_ok_and(|v| v.eq_ignore_ascii_case("off"));
-        !off && cpu_has_wide()
+/// The code paths of [`dispatch`], narrowest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Path {
+    /// The baseline build (x86-64: SSE2).
+    Baseline,
+    /// AVX2 + FMA (and BMI1, BMI2, LZCNT, POPCNT).
+    Avx2,
+    /// The AVX2 path's features and AVX-512 F, BW, VL, DQ, CD.
+    Avx512,
+}
+
+/// The path [`dispatch`] takes: the widest the CPU has, capped by `GELOC_SIMD` (`off`: the
+/// baseline, `avx2`: at most AVX2; read once per process).
+pub fn path() -> Path {
+    static PATH: OnceLock<Path> = OnceLock::new();
+    *PATH.get_or_init(|| {
+        let cap = match std::env::var("GELOC_SIMD").map(|v| v.to_ascii_lowercase()).as_deref() {
+            Ok("off") => Path::Baseline,
+            Ok("avx2") => Path::Avx2,
+            _ => Path::Avx512,
+        };
+        cpu_path().min(cap)
     })
+}
+
+/// The widest path this CPU has (ignoring `GELOC_SIMD`).
+pub fn cpu_path() -> Path {
+    if cpu_has_wide512() {
+        Path::Avx512
+    } else if cpu_has_wide() {
+        Path::Avx2
+    } else {
+        Path::Baseline
+    }
+}
+
+/// Whether a wide path (AVX2 or AVX-512) is used: the CPU has the features and `GELOC_SIMD` is
+/// not `off`.
+pub fn wide_available() -> bool {
+    path() > Path::Baseline
 }
 
 /// Whether this CPU has the features of the wide path (ignoring `GELOC_SIMD`).
@@ -70,28 +105,62 @@ pub fn cpu_has_wide() -> bool {
     }
 }
 
-/// Runs `f` on the wide path when [`wide_available`], else as compiled (module docs).
+/// Whether this CPU has the features of the AVX-512 path (ignoring `GELOC_SIMD`).
+pub fn cpu_has_wide512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu_has_wide()
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512cd")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Runs `f` on the path of [`path`] (module docs).
 #[inline(always)]
 pub fn dispatch<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
-    if wide_available() {
-        // SAFETY: `wide` only calls `f` (safe code) in a function compiled with the features
-        // that `wide_available` has just confirmed the CPU supports, which is the only
-        // requirement of calling a `#[target_feature]` function.
+    match path() {
+        // SAFETY: `wide512` and `wide` only call `f` (safe code) in a function compiled with
+        // the features that `path` has confirmed the CPU supports (`cpu_path`), which is the
+        // only requirement of calling a `#[target_feature]` function.
         #[allow(unsafe_code)]
-        return unsafe { wide(f) };
+        Path::Avx512 => return unsafe { wide512(f) },
+        // SAFETY: as above.
+        #[allow(unsafe_code)]
+        Path::Avx2 => return unsafe { wide(f) },
+        Path::Baseline => {}
     }
     f()
 }
 
-/// Runs `f` on the wide path if the CPU has it (ignoring `GELOC_SIMD`); `None` otherwise.
-/// For tests that compare the two paths.
+/// Runs `f` on the AVX2 path if the CPU has it (ignoring `GELOC_SIMD`); `None` otherwise.
+/// For tests that compare the paths.
 pub fn force_wide<R>(f: impl FnOnce() -> R) -> Option<R> {
     #[cfg(target_arch = "x86_64")]
     if cpu_has_wide() {
         // SAFETY: as in `dispatch`: the features were checked just above.
         #[allow(unsafe_code)]
         return Some(unsafe { wide(f) });
+    }
+    let _ = f;
+    None
+}
+
+/// Runs `f` on the AVX-512 path if the CPU has it (ignoring `GELOC_SIMD`); `None` otherwise.
+/// For tests that compare the paths.
+pub fn force_wide512<R>(f: impl FnOnce() -> R) -> Option<R> {
+    #[cfg(target_arch = "x86_64")]
+    if cpu_has_wide512() {
+        // SAFETY: as in `dispatch`: the features were checked just above.
+        #[allow(unsafe_code)]
+        return Some(unsafe { wide512(f) });
     }
     let _ = f;
     None
@@ -123,6 +192,16 @@ unsafe fn wide<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(
+    enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512bw,avx512vl,avx512dq,avx512cd"
+)]
+#[allow(unsafe_code)]
+#[inline]
+unsafe fn wide512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,12 +226,18 @@ mod tests {
         if let Some(w) = force_wide(|| kernel(&xs)) {
             assert!(w.iter().zip(&base).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
+        if let Some(w) = force_wide512(|| kernel(&xs)) {
+            assert!(w.iter().zip(&base).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
     }
 
     #[test]
-    fn wide_path_matches_the_cpu() {
-        // `force_wide` runs exactly when the CPU has the features.
+    fn wide_paths_match_the_cpu() {
+        // `force_wide` / `force_wide512` run exactly when the CPU has the features.
         assert_eq!(force_wide(|| 1).is_some(), cpu_has_wide());
+        assert_eq!(force_wide512(|| 1).is_some(), cpu_has_wide512());
+        assert!(!cpu_has_wide512() || cpu_has_wide(), "AVX-512 path implies the AVX2 one");
+        assert!(path() <= cpu_path());
         if !cpu_has_wide() {
             assert!(!wide_available());
         }

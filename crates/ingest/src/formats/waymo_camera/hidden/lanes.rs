@@ -269,17 +269,20 @@ mod tests {
             let corners = [(&rows[0], 0), (&rows[1], 0), (&rows[2], 0)];
             let mut out = LaneSetup::default();
             setup_lanes(corners, w, h, max_extent, &mut out);
-            // The AVX2 path (where the CPU has it) gives the same lanes.
-            let mut wide = LaneSetup::default();
-            if geloc_core::simd::force_wide(|| setup_lanes(corners, w, h, max_extent, &mut wide))
-                .is_some()
-            {
+            // The AVX2 and AVX-512 paths (where the CPU has them) give the same lanes.
+            let bits = |s: &LaneSetup| {
+                let b = s.bbox.iter().flatten().chain(&s.bound);
+                b.map(|v| v.to_bits()).collect::<Vec<_>>()
+            };
+            let (mut wide, mut wide512) = (LaneSetup::default(), LaneSetup::default());
+            let run = |o: &mut LaneSetup| setup_lanes(corners, w, h, max_extent, o);
+            if geloc_core::simd::force_wide(|| run(&mut wide)).is_some() {
                 assert_eq!(wide.keep, out.keep);
-                let bits = |s: &LaneSetup| {
-                    let b = s.bbox.iter().flatten().chain(&s.bound);
-                    b.map(|v| v.to_bits()).collect::<Vec<_>>()
-                };
                 assert_eq!(bits(&wide), bits(&out));
+            }
+            if geloc_core::simd::force_wide512(|| run(&mut wide512)).is_some() {
+                assert_eq!(wide512.keep, out.keep);
+                assert_eq!(bits(&wide512), bits(&out));
             }
             for (k, want) in want.iter().enumerate() {
                 assert_eq!(out.keep[k], want.is_some(), "lane {k}");
