@@ -17,9 +17,10 @@
 # cores): those need an idle machine, so the load average is printed before and after.
 #
 # With --instructions, each ingest (1 thread) and each bound run once under callgrind instead
-# (valgrind; the bound counted only inside its per-item work function) and the table gives
-# instruction counts and their ratio: not the target metric (time), but deterministic, so
-# that a change can be judged on a busy machine where CPU-time ratios drift by +-0.1.
+# (valgrind; the bound counted only inside its per-item work function; ingest on its AVX2
+# path at most, as valgrind cannot run AVX-512) and the table gives instruction counts and
+# their ratio: not the target metric (time), but deterministic, so that a change can be
+# judged on a busy machine where CPU-time ratios drift by +-0.1.
 #
 # Usage: bash scripts/bench_ingest.sh [--scenes S] [--frames F] [--runs R] [--size SIZE]
 #                                    [--driver bin|example] [--instructions] [DATASET ...]
@@ -49,7 +50,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,37p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,38p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -201,7 +202,9 @@ prepare() { # dataset empty-cells
 instructions() { # dataset root
   rm -rf "$WORK/store"
   ingest_argv "$1" "$2" "$WORK/store" 1
-  valgrind --tool=callgrind --callgrind-out-file="$WORK/cg.ingest" "${ARGV[@]}" > /dev/null 2>&1
+  # (valgrind cannot run AVX-512: ingest's widest path under it is AVX2.)
+  GELOC_SIMD="${GELOC_SIMD:-avx2}" valgrind --tool=callgrind \
+    --callgrind-out-file="$WORK/cg.ingest" "${ARGV[@]}" > /dev/null 2>&1
   valgrind --tool=callgrind --callgrind-out-file="$WORK/cg.bound" \
     --toggle-collect='codec_bound::do_work' "$BOUND" --root "$2" --store "$WORK/store" \
     --threads 1 --runs 1 "${INPUTS[@]}" > /dev/null 2>&1
