@@ -256,7 +256,11 @@ impl Stage {
             };
             if M {
                 if let Some(p) = mask.get(off..off + wm + 2) {
-                    self.mw[k] = u32::from_le_bytes([p[0], p[1], p[wm], p[wm + 1]]);
+                    // Two 16-bit reads (the compiler does not merge the four byte reads).
+                    let (t, b) = (&p[..2], &p[wm..]);
+                    let (t, b) =
+                        (u16::from_le_bytes([t[0], t[1]]), u16::from_le_bytes([b[0], b[1]]));
+                    self.mw[k] = u32::from(t) | (u32::from(b) << 16);
                 }
             }
         }
@@ -288,7 +292,13 @@ impl Stage {
             blend(words, [l; 4], &self.wt, &mut self.res[c]);
         }
         if mask {
-            blend([&self.mw; 4], [0, 8, 16, 24], &self.wt, &mut self.res[3]);
+            // Masks are valid almost everywhere: a block whose every pixel has four valid
+            // (255) taps blends to 255 everywhere (the weights sum to `ONE^2`).
+            if self.mw.iter().all(|&m| m == u32::MAX) {
+                self.res[3] = [255; BLOCK];
+            } else {
+                blend([&self.mw; 4], [0, 8, 16, 24], &self.wt, &mut self.res[3]);
+            }
         }
     }
 }

@@ -177,3 +177,39 @@ fn fisheye_map_from_one_quadrant_equals_the_per_pixel_projection() {
     }
     assert!(mirrored >= 8, "{mirrored}");
 }
+
+#[test]
+fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
+    // Masks valid everywhere but in a few pixels: most blocks take the all-valid shortcut,
+    // the ones near an invalid pixel blend; both must equal `remap_mask`.
+    let (w, h) = (97, 61);
+    let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
+    let pos = positions(w, h, 0x0dd_ba11);
+    let mut it = pos.iter();
+    let random = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| {
+        *it.next().unwrap()
+    });
+    // A smooth map with every pixel inside: whole blocks of valid taps.
+    let smooth = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |a, b| {
+        (a * 0.93 + 1.1, b * 0.91 + 0.7)
+    });
+    assert!(smooth.outside.is_empty());
+    let mut r = rng(5);
+    let rgb: Vec<u8> = (0..w * h * 3).map(|_| (r() * 256.0) as u8).collect();
+    for map in [&random, &smooth] {
+        for invalid in [vec![], vec![0], vec![w * h / 2, w * h / 2 + 1], vec![w * h - 1]] {
+            let mut mask = vec![255u8; w * h];
+            for &i in &invalid {
+                mask[i] = 17;
+            }
+            let (out, m) = map.remap_rgb_and_mask(&rgb, &mask).unwrap();
+            assert_eq!(out, map.remap_u8(&rgb, 3).unwrap());
+            assert_eq!(m, map.remap_mask(&mask).unwrap(), "invalid pixels {invalid:?}");
+            // The middle of the image is sampled by the smooth map: its invalid pixels show.
+            let zeros = m.iter().filter(|&&v| v == 0).count();
+            if std::ptr::eq(map, &smooth) {
+                assert_eq!(zeros > 0, invalid.contains(&(w * h / 2)), "{invalid:?}");
+            }
+        }
+    }
+}
