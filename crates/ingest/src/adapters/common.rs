@@ -247,6 +247,7 @@ pub(crate) fn depth_png16(
 }
 
 /// An 8-bit single-channel image (mask), row-major.
+#[derive(Debug)]
 pub(crate) struct Gray8 {
     /// Width.
     pub width: u32,
@@ -262,35 +263,41 @@ pub(crate) fn read_mask_png(path: &Path, limits: &Limits) -> Result<Gray8, Forma
     decode_mask_png(&bytes, limits).with_path(path, Format::Image)
 }
 
+/// Decodes an 8-bit greyscale PNG mask (other PNG kinds are refused, as they are not masks).
+/// Through the image crate's PNG decoder, the one the codec-only bound of
+/// `scripts/bench_ingest.sh` measures too (it writes into one buffer of the final size).
 fn decode_mask_png(bytes: &[u8], limits: &Limits) -> Result<Gray8, ErrorKind> {
-    let budget = usize::try_from(limits.max_array_bytes).unwrap_or(usize::MAX);
-    let mut dec = png::Decoder::new_with_limits(bytes, png::Limits { bytes: budget });
-    dec.set_transformations(png::Transformations::IDENTITY);
-    let mut reader = dec.read_info().map_err(|e| ErrorKind::decode("PNG", e))?;
-    let info = reader.info();
-    let (w, h) = (info.width, info.height);
-    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+    use image::ImageDecoder;
+    // IHDR, the first chunk: width, height, bit depth (byte 24), colour type (byte 25).
+    let header =
+        bytes.get(..26).filter(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && &b[12..16] == b"IHDR");
+    let header = header.ok_or_else(|| ErrorKind::Invalid("not a PNG file (no IHDR)".into()))?;
+    if (header[24], header[25]) != (8, 0) {
         return Err(ErrorKind::Unsupported(format!(
-            "mask PNG is {:?} {:?}, expected 8-bit grayscale",
-            info.color_type, info.bit_depth
+            "mask PNG has bit depth {} and colour type {}, expected 8-bit grayscale (8, 0)",
+            header[24], header[25]
+        )));
+    }
+    let mut lim = image::Limits::default();
+    lim.max_alloc = Some(limits.max_array_bytes);
+    let dec = image::codecs::png::PngDecoder::with_limits(std::io::Cursor::new(bytes), lim)
+        .map_err(|e| ErrorKind::decode("PNG", e))?;
+    let (w, h) = dec.dimensions();
+    if dec.color_type() != image::ColorType::L8 {
+        return Err(ErrorKind::Unsupported(format!(
+            "mask PNG decodes to {:?}, expected 8-bit grayscale",
+            dec.color_type()
         )));
     }
     let n = limits.array_bytes(&[u64::from(w), u64::from(h)], 1)? as usize;
-    let mut buf = vec![0u8; reader.output_buffer_size().max(n)];
-    let out = reader.next_frame(&mut buf).map_err(|e| ErrorKind::decode("PNG", e))?;
-    let row = out.line_size;
-    if row == w as usize {
-        // Rows are contiguous (8-bit grey, not interlaced): the buffer is the mask.
-        buf.truncate(n);
-        return Ok(Gray8 { width: w, height: h, data: buf });
+    if dec.total_bytes() != n as u64 {
+        return Err(ErrorKind::Invalid(format!(
+            "mask PNG of {w}x{h} holds {} bytes",
+            dec.total_bytes()
+        )));
     }
-    let mut data = Vec::with_capacity(n);
-    for r in 0..h as usize {
-        let line = buf
-            .get(r * row..r * row + w as usize)
-            .ok_or_else(|| ErrorKind::Invalid("PNG row out of range".into()))?;
-        data.extend_from_slice(line);
-    }
+    let mut data = vec![0u8; n];
+    dec.read_image(&mut data).map_err(|e| ErrorKind::decode("PNG", e))?;
     Ok(Gray8 { width: w, height: h, data })
 }
 
@@ -436,7 +443,30 @@ mod tests {
         enc.set_depth(png::BitDepth::Eight);
         enc.write_header().unwrap().write_image_data(&data).unwrap();
         let g = decode_mask_png(&b, &Limits::default()).unwrap();
-        assert_eq!((g.width, g.height, g.data), (w, h, data));
+        assert_eq!((g.width, g.height, g.data), (w, h, data.clone()));
         assert!(decode_mask_png(&b[..b.len() / 2], &Limits::default()).is_err());
+        assert!(decode_mask_png(&b[..20], &Limits::default()).is_err());
+        // Not 8-bit grey: refused, naming what it is.
+        for (color, depth, ch) in [
+            (png::ColorType::Grayscale, png::BitDepth::Sixteen, 2),
+            (png::ColorType::Rgb, png::BitDepth::Eight, 3),
+            (png::ColorType::Grayscale, png::BitDepth::Four, 0),
+        ] {
+            let mut b = Vec::new();
+            let mut enc = png::Encoder::new(&mut b, w, h);
+            enc.set_color(color);
+            enc.set_depth(depth);
+            let bytes = if ch == 0 {
+                vec![0u8; (h * w.div_ceil(2)) as usize]
+            } else {
+                vec![0u8; (w * h) as usize * ch]
+            };
+            enc.write_header().unwrap().write_image_data(&bytes).unwrap();
+            let e = decode_mask_png(&b, &Limits::default()).unwrap_err().to_string();
+            assert!(e.contains("expected 8-bit grayscale"), "{e}");
+        }
+        // A mask larger than the allocation limit is refused before decoding.
+        let small = Limits { max_array_bytes: 8, ..Limits::default() };
+        assert!(decode_mask_png(&b, &small).is_err());
     }
 }
