@@ -185,6 +185,29 @@ impl UndistortMap {
         self.near.iter().map(|&j| if j == NO_SOURCE { 0 } else { 255 }).collect()
     }
 
+    /// [`UndistortMap::remap_nearest`] of `src` with `outside = 0`, zeroed where the same
+    /// resampling of `mask` is below 255 (one pass instead of two remaps and a select).
+    pub fn remap_nearest_masked(
+        &self,
+        src: &[f32],
+        mask: &[u8],
+    ) -> Result<Vec<f32>, UndistortError> {
+        let expected = self.width * self.height;
+        for got in [src.len(), mask.len()] {
+            if got != expected {
+                return Err(UndistortError::BufferSize { got, expected });
+            }
+        }
+        Ok(self
+            .near
+            .iter()
+            .map(|&j| match (src.get(j as usize), mask.get(j as usize)) {
+                (Some(&v), Some(&m)) if m == 255 => v,
+                _ => 0.0,
+            })
+            .collect())
+    }
+
     /// Resamples per-pixel values by nearest neighbour (`round` of the source position; no
     /// value is ever interpolated, so depth never blends across an edge); `outside` where the
     /// source position is outside the image.

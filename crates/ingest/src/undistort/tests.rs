@@ -186,9 +186,8 @@ fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
     let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
     let pos = positions(w, h, 0x0dd_ba11);
     let mut it = pos.iter();
-    let random = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| {
-        *it.next().unwrap()
-    });
+    let random =
+        UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| *it.next().unwrap());
     // A smooth map with every pixel inside: whole blocks of valid taps.
     let smooth = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |a, b| {
         (a * 0.93 + 1.1, b * 0.91 + 0.7)
@@ -212,4 +211,28 @@ fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
             }
         }
     }
+}
+
+#[test]
+fn masked_nearest_equals_nearest_then_mask() {
+    let (w, h) = (37, 23);
+    let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
+    let pos = positions(w, h, 0xfee1);
+    let mut it = pos.iter();
+    let map =
+        UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| *it.next().unwrap());
+    let mut r = rng(11);
+    let depth: Vec<f32> = (0..w * h).map(|_| (r() * 10.0) as f32 - 1.0).collect();
+    let mask: Vec<u8> =
+        (0..w * h).map(|_| if r() < 0.8 { 255 } else { (r() * 255.0) as u8 }).collect();
+    let d = map.remap_nearest(&depth, 0.0).unwrap();
+    let m = map.remap_nearest(&mask, 0).unwrap();
+    let want: Vec<f32> = d.iter().zip(&m).map(|(&d, &m)| if m < 255 { 0.0 } else { d }).collect();
+    let got = map.remap_nearest_masked(&depth, &mask).unwrap();
+    assert_eq!(got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), {
+        want.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    });
+    assert!(got.iter().filter(|&&v| v != 0.0).count() > 100);
+    assert!(map.remap_nearest_masked(&depth, &mask[1..]).is_err());
+    assert!(map.remap_nearest_masked(&depth[1..], &mask).is_err());
 }

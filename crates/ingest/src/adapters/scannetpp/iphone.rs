@@ -230,17 +230,24 @@ impl<'a> IphoneReader<'a> {
                 } else {
                     nearest_resize(&data, (dw, dh), (wu, hu))
                 };
+                let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
+                let masked = mpath.is_file();
                 let full = match map {
                     None => full,
+                    // Undistorted and masked in one pass (the mask resampled the same way).
+                    Some(map) if masked => {
+                        let mask = read_iphone_mask(&mpath, (w, h), limits)?;
+                        map.remap_nearest_masked(&full, &mask)
+                            .map_err(|e| Fault::new(&path, "bad_depth", e))?
+                    }
                     Some(map) => map
                         .remap_nearest(&full, 0.0)
                         .map_err(|e| Fault::new(&path, "bad_depth", e))?,
                 };
                 let (mut d, _) = DepthMap::from_f32(wu, hu, full)
                     .map_err(|e| Fault::new(&path, "bad_depth", e))?;
-                let mpath = idir.join("rgb_masks").join(format!("{stem}.png"));
-                if mpath.is_file() {
-                    apply_iphone_mask(&mut d, &mpath, (w, h), map, limits)?;
+                if masked && map.is_none() {
+                    apply_mask(&mut d, &mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits)?;
                 }
                 Some(d)
             }
@@ -263,18 +270,8 @@ impl<'a> IphoneReader<'a> {
     }
 }
 
-/// Zeroes the depth where the mask (resampled by `map` by nearest neighbour, if any) is below
-/// 255.
-fn apply_iphone_mask(
-    d: &mut DepthMap,
-    mpath: &Path,
-    (w, h): (u32, u32),
-    map: Option<&UndistortMap>,
-    limits: &Limits,
-) -> Result<(), Fault> {
-    let Some(map) = map else {
-        return apply_mask(d, mpath, (w, h), "mask_size_mismatch", |m| m == 255, limits);
-    };
+/// The iPhone mask `mpath` of a `w x h` image (to be resampled with the depth).
+fn read_iphone_mask(mpath: &Path, (w, h): (u32, u32), limits: &Limits) -> Result<Vec<u8>, Fault> {
     let mask = read_mask_png(mpath, limits).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
     if (mask.width, mask.height) != (w, h) {
         return Err(Fault::new(
@@ -288,12 +285,7 @@ fn apply_iphone_mask(
             ),
         ));
     }
-    let m = map.remap_nearest(&mask.data, 0).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
-    // A select, not a conditional store: vectorised.
-    for (z, &v) in d.data_mut().iter_mut().zip(&m) {
-        *z = if v < 255 { 0.0 } else { *z };
-    }
-    Ok(())
+    Ok(mask.data)
 }
 
 /// A depth frame as stored: file, width, height, metres (row-major).
