@@ -202,7 +202,7 @@ impl UndistortMap {
             .near
             .iter()
             .map(|&j| match (src.get(j as usize), mask.get(j as usize)) {
-                (Some(&v), Some(&m)) if m == 255 => v,
+                (Some(&v), Some(&255)) => v,
                 _ => 0.0,
             })
             .collect())

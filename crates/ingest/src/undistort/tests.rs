@@ -178,16 +178,21 @@ fn fisheye_map_from_one_quadrant_equals_the_per_pixel_projection() {
     assert!(mirrored >= 8, "{mirrored}");
 }
 
+/// A map whose source positions are [`positions`] (closed region, identity intrinsics).
+fn random_map(w: usize, h: usize, seed: u64) -> UndistortMap {
+    let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
+    let pos = positions(w, h, seed);
+    let mut it = pos.iter();
+    UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| *it.next().unwrap())
+}
+
 #[test]
 fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
     // Masks valid everywhere but in a few pixels: most blocks take the all-valid shortcut,
     // the ones near an invalid pixel blend; both must equal `remap_mask`.
     let (w, h) = (97, 61);
     let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
-    let pos = positions(w, h, 0x0dd_ba11);
-    let mut it = pos.iter();
-    let random =
-        UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| *it.next().unwrap());
+    let random = random_map(w, h, 0x0dd_ba11);
     // A smooth map with every pixel inside: whole blocks of valid taps.
     let smooth = UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |a, b| {
         (a * 0.93 + 1.1, b * 0.91 + 0.7)
@@ -216,11 +221,7 @@ fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
 #[test]
 fn masked_nearest_equals_nearest_then_mask() {
     let (w, h) = (37, 23);
-    let k = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 };
-    let pos = positions(w, h, 0xfee1);
-    let mut it = pos.iter();
-    let map =
-        UndistortMap::from_normalized(&k, w, h, SourceRegion::Closed, |_, _| *it.next().unwrap());
+    let map = random_map(w, h, 0xfee1);
     let mut r = rng(11);
     let depth: Vec<f32> = (0..w * h).map(|_| (r() * 10.0) as f32 - 1.0).collect();
     let mask: Vec<u8> =
