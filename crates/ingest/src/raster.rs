@@ -94,6 +94,19 @@ pub fn render_depth(
     faces: &[[u32; 3]],
     cam: &RasterCamera,
 ) -> Result<Vec<f32>, RasterError> {
+    render_depth_with(vertices, faces, cam, &mut Vec::new())
+}
+
+/// [`render_depth`] with the z-buffer in `zbuf` (any contents; resized and cleared here), so
+/// that a caller rendering view after view reuses its memory: a fresh buffer of several MB
+/// is faulted in page by page on every view (the kernel zeroes each page), which cost more
+/// system time than the rest of a ScanNet++ ingest together.
+pub fn render_depth_with(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    cam: &RasterCamera,
+    zbuf: &mut Vec<f64>,
+) -> Result<Vec<f32>, RasterError> {
     let (w, h) = (cam.width, cam.height);
     if !(cam.znear > 0.0 && cam.zfar > cam.znear) || w == 0 || h == 0 {
         return Err(RasterError::BadCamera(format!(
@@ -133,7 +146,9 @@ pub fn render_depth(
     }
     let min_inv_z = min_inv_z(cam.zfar);
     // The largest accepted 1/z per pixel, 0 = none.
-    let mut inv_buf = vec![0.0f64; w * h];
+    zbuf.clear();
+    zbuf.resize(w * h, 0.0);
+    let inv_buf = zbuf;
     inv_buf.par_chunks_mut(BAND_ROWS * w).zip(bins.par_iter()).enumerate().for_each(
         |(b, (band, bin))| {
             let r0 = b * BAND_ROWS;
