@@ -82,12 +82,6 @@ pub fn cpu_path() -> Path {
     }
 }
 
-/// Whether a wide path (AVX2 or AVX-512) is used: the CPU has the features and `GELOC_SIMD` is
-/// not `off`.
-pub fn wide_available() -> bool {
-    path() > Path::Baseline
-}
-
 /// Whether this CPU has the features of the wide path (ignoring `GELOC_SIMD`).
 pub fn cpu_has_wide() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -239,7 +233,7 @@ mod tests {
         assert!(!cpu_has_wide512() || cpu_has_wide(), "AVX-512 path implies the AVX2 one");
         assert!(path() <= cpu_path());
         if !cpu_has_wide() {
-            assert!(!wide_available());
+            assert_eq!(path(), Path::Baseline);
         }
     }
 

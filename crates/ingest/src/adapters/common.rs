@@ -311,6 +311,19 @@ pub(crate) fn apply_mask(
     keep: impl Fn(u8) -> bool,
     limits: &Limits,
 ) -> Result<(), Fault> {
+    let mask = read_mask_of_size(path, (w, h), size_reason, limits)?;
+    zero_unkept(depth.data_mut(), &mask.data, keep);
+    Ok(())
+}
+
+/// Reads the mask PNG `path` of an image of `w x h`. Reasons: `missing_mask` / `bad_mask`
+/// (undecodable), `size_reason` (other size).
+pub(crate) fn read_mask_of_size(
+    path: &Path,
+    (w, h): (u32, u32),
+    size_reason: &'static str,
+    limits: &Limits,
+) -> Result<Gray8, Fault> {
     let mask = read_mask_png(path, limits).map_err(|e| {
         let reason = if path.is_file() { "bad_mask" } else { "missing_mask" };
         Fault::new(path, reason, e)
@@ -322,8 +335,7 @@ pub(crate) fn apply_mask(
             format!("{}: mask is {}x{}, image is {w}x{h}", path.display(), mask.width, mask.height),
         ));
     }
-    zero_unkept(depth.data_mut(), &mask.data, keep);
-    Ok(())
+    Ok(mask)
 }
 
 /// Sets `depth[i]` to 0 where `keep(mask[i])` is false. `keep` is evaluated once per sample

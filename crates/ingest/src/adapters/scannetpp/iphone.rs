@@ -36,7 +36,7 @@ use geloc_core::{DepthMap, Intrinsics};
 use super::dslr::{decode_rgb, encode_png};
 use super::NAME;
 use crate::adapter::{DepthSource, RawView, SceneRef};
-use crate::adapters::common::{apply_mask, load_rgb, read_mask_png, Fault};
+use crate::adapters::common::{apply_mask, load_rgb, read_mask_of_size, Fault};
 use crate::formats::colmap::{Camera, CameraModel, Image};
 use crate::formats::depth_bin::{read_depth_bin, DEPTH_HEIGHT, DEPTH_WIDTH};
 use crate::formats::png16::read_png16;
@@ -236,8 +236,8 @@ impl<'a> IphoneReader<'a> {
                     None => full,
                     // Undistorted and masked in one pass (the mask resampled the same way).
                     Some(map) if masked => {
-                        let mask = read_iphone_mask(&mpath, (w, h), limits)?;
-                        map.remap_nearest_masked(&full, &mask)
+                        let mask = read_mask_of_size(&mpath, (w, h), "mask_size_mismatch", limits)?;
+                        map.remap_nearest_masked(&full, &mask.data)
                             .map_err(|e| Fault::new(&path, "bad_depth", e))?
                     }
                     Some(map) => map
@@ -268,24 +268,6 @@ impl<'a> IphoneReader<'a> {
             source: img_path,
         })
     }
-}
-
-/// The iPhone mask `mpath` of a `w x h` image (to be resampled with the depth).
-fn read_iphone_mask(mpath: &Path, (w, h): (u32, u32), limits: &Limits) -> Result<Vec<u8>, Fault> {
-    let mask = read_mask_png(mpath, limits).map_err(|e| Fault::new(mpath, "bad_mask", e))?;
-    if (mask.width, mask.height) != (w, h) {
-        return Err(Fault::new(
-            mpath,
-            "mask_size_mismatch",
-            format!(
-                "{}: mask is {}x{}, image is {w}x{h}",
-                mpath.display(),
-                mask.width,
-                mask.height
-            ),
-        ));
-    }
-    Ok(mask.data)
 }
 
 /// A depth frame as stored: file, width, height, metres (row-major).
