@@ -30,10 +30,20 @@
 //! Triangles are clipped without allocating. The rasterising loops and the final `z = 1 / q`
 //! pass run on the AVX2 path of `geloc_core::simd::dispatch` (same bits on every path).
 //!
-//! Parallelism: triangles are clipped and projected in parallel (rayon, collected in face
-//! order), binned into bands of [`BAND_ROWS`] rows in face order, and bands are rasterised in
-//! parallel, each band visiting its triangles in face order. Every pixel is therefore a pure
-//! function of the input: the output does not depend on the thread count.
+//! Per view, each vertex is transformed and (in front of the near plane) projected once; a
+//! triangle wholly behind the near plane or wholly beyond one image border (outcodes of its
+//! corners) covers no pixel centre and is skipped before any per-triangle work, which on a
+//! scan mesh is most of them; a triangle in front of the near plane takes its corners'
+//! projections (the operations [`clip_project`] would do on the same values), the others are
+//! clipped. A 1M-triangle room at 1752x1168 renders in 18 ms on one core (47 ms without the
+//! culling and buffer reuse; `examples/raster_bench.rs room`).
+//!
+//! Parallelism: vertices are projected in parallel, triangles set up in parallel chunks (kept
+//! in face order), binned into bands of [`BAND_ROWS`] rows in face order, and bands are
+//! rasterised in parallel, each band visiting its triangles in face order. Every pixel is
+//! therefore a pure function of the input: the output does not depend on the thread count
+//! (nor on the order, as the z-buffer keeps the maximum `1/z`). [`RasterScratch`] keeps every
+//! buffer from view to view.
 
 use geloc_core::{Intrinsics, WorldFromCam};
 use nalgebra::Point3;
@@ -94,18 +104,63 @@ pub fn render_depth(
     faces: &[[u32; 3]],
     cam: &RasterCamera,
 ) -> Result<Vec<f32>, RasterError> {
-    render_depth_with(vertices, faces, cam, &mut Vec::new())
+    render_depth_with(vertices, faces, cam, &mut RasterScratch::default())
 }
 
-/// [`render_depth`] with the z-buffer in `zbuf` (any contents; resized and cleared here), so
-/// that a caller rendering view after view reuses its memory: a fresh buffer of several MB
-/// is faulted in page by page on every view (the kernel zeroes each page), which cost more
-/// system time than the rest of a ScanNet++ ingest together.
+/// The buffers of [`render_depth_with`], reused from view to view: a caller rendering view
+/// after view (a ScanNet++ scene) keeps one, so that the per-vertex, per-triangle and
+/// per-pixel buffers of several MB are not allocated and faulted in page by page (the kernel
+/// zeroing each page) on every view.
+#[derive(Debug, Default)]
+pub struct RasterScratch {
+    /// Vertices in the camera frame.
+    cam_pts: Vec<[f64; 3]>,
+    /// Per vertex: its projection and outcode.
+    screen: Vec<ScreenVertex>,
+    /// The projected triangles of each [`FACE_CHUNK`] faces, in face order (kept apart, so
+    /// that the parallel pass writes into buffers that keep their capacity).
+    tris: Vec<Vec<ScreenTri>>,
+    /// Per band: the triangles touching it (chunk, index in it), in face order.
+    bins: Vec<Vec<(u32, u32)>>,
+    /// Per pixel: the largest accepted 1/z, 0 = none.
+    zbuf: Vec<f64>,
+}
+
+/// A camera-frame vertex: `(u, v, 1/z)` when in front of the near plane, and its outcode.
+#[derive(Debug, Clone, Copy, Default)]
+struct ScreenVertex {
+    p: [f64; 3],
+    code: u8,
+}
+
+/// Outcode bits: behind the near plane (no other bit then), or (in front) left of column 0,
+/// right of column `w - 1`, above row 0, below row `h - 1`. A triangle whose three corners
+/// share a bit covers no pixel centre (see [`render_depth_with`]).
+const BEHIND: u8 = 1;
+const LEFT: u8 = 2;
+const RIGHT: u8 = 4;
+const ABOVE: u8 = 8;
+const BELOW: u8 = 16;
+
+/// Vertices per parallel work item of the vertex pass.
+const VERTEX_CHUNK: usize = 4096;
+/// Faces per parallel work item of the triangle pass.
+const FACE_CHUNK: usize = 16384;
+
+/// [`render_depth`] with its buffers in `scratch` (any contents; cleared here).
+///
+/// Each vertex is transformed and, in front of the near plane, projected once per view. A
+/// triangle whose corners all lie behind the near plane, or all left of the first column
+/// (right of the last, above the first row, below the last) is skipped: it covers no pixel
+/// centre (its column or row range is empty), so the output is the one of clipping and
+/// drawing it. A triangle in front of the near plane takes its corners' projections, the
+/// same operations on the same values as [`clip_project`] (which clips the others), so the
+/// output does not depend on this path either.
 pub fn render_depth_with(
     vertices: &[[f64; 3]],
     faces: &[[u32; 3]],
     cam: &RasterCamera,
-    zbuf: &mut Vec<f64>,
+    scratch: &mut RasterScratch,
 ) -> Result<Vec<f32>, RasterError> {
     let (w, h) = (cam.width, cam.height);
     if !(cam.znear > 0.0 && cam.zfar > cam.znear) || w == 0 || h == 0 {
@@ -114,15 +169,6 @@ pub fn render_depth_with(
             cam.znear, cam.zfar
         )));
     }
-    let k = cam.intrinsics;
-    let cam_from_world = cam.world_from_cam.inverse();
-    let cam_pts: Vec<[f64; 3]> = vertices
-        .par_iter()
-        .map(|v| {
-            let p = cam_from_world.apply(&Point3::new(v[0], v[1], v[2]));
-            [p.x, p.y, p.z]
-        })
-        .collect();
     if let Some((face, index)) = faces
         .iter()
         .enumerate()
@@ -130,26 +176,80 @@ pub fn render_depth_with(
     {
         return Err(RasterError::IndexOutOfRange { face, index, vertices: vertices.len() });
     }
-    let tris: Vec<ScreenTri> = faces
-        .par_iter()
-        .flat_map_iter(|f| {
-            let corners = f.map(|i| cam_pts[i as usize]);
-            clip_project(&corners, cam.znear, &k, h).into_iter().flatten()
-        })
-        .collect();
+    let k = cam.intrinsics;
+    let znear = cam.znear;
+    let cam_from_world = cam.world_from_cam.inverse();
+    let RasterScratch { cam_pts, screen, tris, bins, zbuf } = scratch;
+    cam_pts.clear();
+    cam_pts.resize(vertices.len(), [0.0; 3]);
+    screen.clear();
+    screen.resize(vertices.len(), ScreenVertex::default());
+    let (wm, hm) = ((w - 1) as f64, (h - 1) as f64);
+    let chunks = vertices.par_chunks(VERTEX_CHUNK);
+    let out = cam_pts.par_chunks_mut(VERTEX_CHUNK).zip(screen.par_chunks_mut(VERTEX_CHUNK));
+    chunks.zip(out).for_each(|(vs, (cp, sv))| {
+        for ((v, q), s) in vs.iter().zip(cp.iter_mut()).zip(sv.iter_mut()) {
+            let p = cam_from_world.apply(&Point3::new(v[0], v[1], v[2]));
+            *q = [p.x, p.y, p.z];
+            *s = if p.z >= znear {
+                let uv = [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z];
+                let cu = if uv[0] < 0.0 {
+                    LEFT
+                } else if uv[0] > wm {
+                    RIGHT
+                } else {
+                    0
+                };
+                let cv = if uv[1] < 0.0 {
+                    ABOVE
+                } else if uv[1] > hm {
+                    BELOW
+                } else {
+                    0
+                };
+                ScreenVertex { p: uv, code: cu | cv }
+            } else {
+                ScreenVertex { p: [0.0; 3], code: BEHIND }
+            };
+        }
+    });
+    let (cam_pts, screen) = (&*cam_pts, &*screen);
+    tris.resize_with(faces.len().div_ceil(FACE_CHUNK), Vec::new);
+    faces.par_chunks(FACE_CHUNK).zip(tris.par_iter_mut()).for_each(|(fs, out)| {
+        out.clear();
+        for f in fs {
+            let [a, b, c] = f.map(|i| screen[i as usize]);
+            if a.code & b.code & c.code != 0 {
+                continue;
+            }
+            if (a.code | b.code | c.code) & BEHIND == 0 {
+                out.extend(screen_tri([a.p, b.p, c.p], h));
+            } else {
+                out.extend(
+                    clip_project(&f.map(|i| cam_pts[i as usize]), znear, &k, h)
+                        .into_iter()
+                        .flatten(),
+                );
+            }
+        }
+    });
     let nbands = h.div_ceil(BAND_ROWS);
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
-    for (i, t) in tris.iter().enumerate() {
-        for bin in bins.iter_mut().take(t.rows.1 / BAND_ROWS + 1).skip(t.rows.0 / BAND_ROWS) {
-            bin.push(i as u32);
+    bins.iter_mut().for_each(Vec::clear);
+    bins.resize_with(nbands, Vec::new);
+    for (c, chunk) in (0u32..).zip(tris.iter()) {
+        for (i, t) in (0u32..).zip(chunk) {
+            let (b0, b1) = (t.rows.0 / BAND_ROWS, t.rows.1 / BAND_ROWS);
+            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                bin.push((c, i));
+            }
         }
     }
     let min_inv_z = min_inv_z(cam.zfar);
     // The largest accepted 1/z per pixel, 0 = none.
     zbuf.clear();
     zbuf.resize(w * h, 0.0);
-    let inv_buf = zbuf;
-    inv_buf.par_chunks_mut(BAND_ROWS * w).zip(bins.par_iter()).enumerate().for_each(
+    let tris = &*tris;
+    zbuf.par_chunks_mut(BAND_ROWS * w).zip(bins.par_iter()).enumerate().for_each(
         |(b, (band, bin))| {
             let r0 = b * BAND_ROWS;
             let r1 = (r0 + band.len() / w).min(h);
@@ -157,8 +257,10 @@ pub fn render_depth_with(
             geloc_core::simd::dispatch(
                 #[inline(always)]
                 || {
-                    for &ti in bin {
-                        raster_tri(&tris[ti as usize], band, r0, r1, w, min_inv_z);
+                    for &(c, i) in bin {
+                        if let Some(t) = tris.get(c as usize).and_then(|ch| ch.get(i as usize)) {
+                            raster_tri(t, band, r0, r1, w, min_inv_z);
+                        }
                     }
                 },
             );
@@ -166,6 +268,7 @@ pub fn render_depth_with(
     );
     // A select over a vectorised division (AVX2: four pixels per instruction; IEEE division,
     // so the same bits on every path).
+    let inv_buf = &*zbuf;
     Ok(geloc_core::simd::dispatch(
         #[inline(always)]
         || inv_buf.iter().map(|&q| if q > 0.0 { (1.0 / q) as f32 } else { 0.0 }).collect(),
@@ -213,16 +316,22 @@ fn clip_project(c: &[[f64; 3]; 3], znear: f64, k: &Intrinsics, h: usize) -> [Opt
     }
     let proj = poly.map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy, 1.0 / p[2]]);
     for (slot, i) in out.iter_mut().zip(1..n - 1) {
-        let p = [proj[0], proj[i], proj[i + 1]];
-        let vmin = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).ceil().max(0.0);
-        let vmax = p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).floor();
-        if !(vmin.is_finite() && vmax.is_finite()) || vmax < vmin || vmin > (h - 1) as f64 {
-            continue;
-        }
-        let rows = (vmin as usize, (vmax.min((h - 1) as f64)) as usize);
-        *slot = Some(ScreenTri { p, rows });
+        *slot = screen_tri([proj[0], proj[i], proj[i + 1]], h);
     }
     out
+}
+
+/// The triangle of projected corners `p` with its row range in an image of `h` rows (`None`:
+/// no row of the image).
+#[inline(always)]
+fn screen_tri(p: [[f64; 3]; 3], h: usize) -> Option<ScreenTri> {
+    let vmin = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).ceil().max(0.0);
+    let vmax = p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).floor();
+    if !(vmin.is_finite() && vmax.is_finite()) || vmax < vmin || vmin > (h - 1) as f64 {
+        return None;
+    }
+    let rows = (vmin as usize, (vmax.min((h - 1) as f64)) as usize);
+    Some(ScreenTri { p, rows })
 }
 
 /// Edge function: twice the signed area of (a, b, p).
@@ -448,5 +557,101 @@ mod tests {
             assert!(1.0 / t <= zf && 1.0 / f64::from_bits(t.to_bits() - 1) > zf, "{zf}");
         }
         assert_eq!(min_inv_z(f64::INFINITY), 0.0);
+    }
+
+    #[test]
+    fn culling_and_vertex_projection_equal_clipping_every_face() {
+        // Planar patches (8 x 8 grids of shared vertices, like a scan mesh's surfaces) of
+        // random position, orientation and size around a posed camera: in view, beside it,
+        // behind it, across the near plane or an image border. render_depth (culling,
+        // per-vertex projection) must equal clipping and drawing every face with the plain
+        // loop, bit for bit, and drawing only the faces it may cull must change the image.
+        let (w, h) = (83usize, 57usize);
+        let k = Intrinsics { fx: 60.0, fy: 61.0, cx: 41.2, cy: 27.9 };
+        let mut s = 0x2545_f491_4f6c_dd1d_u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let r = nalgebra::Rotation3::from_euler_angles(0.1, -0.2, 0.05).into_inner();
+        let pose =
+            WorldFromCam::from_rt(&r, &nalgebra::Vector3::new(0.3, -0.1, 0.2)).expect("a rotation");
+        let (znear, zfar) = (0.05, 8.0);
+        let (mut vertices, mut faces) = (Vec::new(), Vec::<[u32; 3]>::new());
+        for _ in 0..80 {
+            let c = [rnd() * 12.0 - 6.0, rnd() * 8.0 - 4.0, rnd() * 9.0 - 2.0];
+            let rot = nalgebra::Rotation3::from_euler_angles(rnd() * 6.3, rnd() * 6.3, rnd() * 6.3);
+            let (a, b) = (rot * nalgebra::Vector3::x(), rot * nalgebra::Vector3::y());
+            let size = 0.3 + rnd() * 1.7;
+            let base = vertices.len() as u32;
+            for j in 0..9 {
+                for i in 0..9 {
+                    let st = [i, j].map(|x| (f64::from(x) / 8.0 - 0.5) * size);
+                    vertices.push([0, 1, 2].map(|d| c[d] + st[0] * a[d] + st[1] * b[d]));
+                }
+            }
+            for j in 0..8u32 {
+                for i in 0..8u32 {
+                    let q = base + 9 * j + i;
+                    faces.extend([[q, q + 1, q + 10], [q, q + 10, q + 9]]);
+                }
+            }
+        }
+        let cam =
+            RasterCamera { intrinsics: k, world_from_cam: pose, width: w, height: h, znear, zfar };
+        let got = render_depth(&vertices, &faces, &cam).expect("renders");
+        let cam_from_world = pose.inverse();
+        let cp: Vec<[f64; 3]> = vertices
+            .iter()
+            .map(|v| {
+                let p = cam_from_world.apply(&Point3::new(v[0], v[1], v[2]));
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        // Every face drawn; and only the faces wholly on one side of a border (as the culling
+        // rule, but with each border 2 px inside the image).
+        let (mut zref, mut zin) = (vec![f64::INFINITY; w * h], vec![f64::INFINITY; w * h]);
+        let (mut culled, mut crossing) = (0, 0);
+        for f in &faces {
+            let c = f.map(|i| cp[i as usize]);
+            let uv = |q: &[f64; 3]| [k.fx * q[0] / q[2] + k.cx, k.fy * q[1] / q[2] + k.cy];
+            let front = c.iter().filter(|q| q[2] >= znear).count();
+            crossing += usize::from(front == 1 || front == 2);
+            let beyond = |m: f64| {
+                front == 3
+                    && (c.iter().all(|q| uv(q)[0] < m)
+                        || c.iter().all(|q| uv(q)[0] > (w - 1) as f64 - m)
+                        || c.iter().all(|q| uv(q)[1] < m)
+                        || c.iter().all(|q| uv(q)[1] > (h - 1) as f64 - m))
+            };
+            culled += usize::from(front == 0 || beyond(0.0));
+            for t in clip_project(&c, znear, &k, h).into_iter().flatten() {
+                reference(&t, &mut zref, w, h, zfar);
+                if beyond(2.0) {
+                    reference(&t, &mut zin, w, h, zfar);
+                }
+            }
+        }
+        let n = faces.len();
+        assert!(culled > n / 4 && culled < n - n / 10 && crossing > 50, "{culled}, {crossing}");
+        let near_border = zin.iter().filter(|z| z.is_finite()).count();
+        assert!(near_border > 50, "{near_border}");
+        let mut covered = 0;
+        for (a, b) in zref.iter().zip(&got) {
+            let want = if a.is_finite() { *a as f32 } else { 0.0 };
+            assert_eq!(want.to_bits(), b.to_bits(), "{want} vs {b}");
+            covered += usize::from(a.is_finite());
+        }
+        assert!(covered > w * h / 3 && covered < w * h, "{covered}");
+        // A scratch reused across views (and sizes) gives the same output as a fresh one.
+        let mut scratch = RasterScratch::default();
+        let small = RasterCamera { width: 40, height: 30, ..cam };
+        for c in [&small, &cam, &small] {
+            let fresh = render_depth(&vertices, &faces, c).expect("renders");
+            let reused = render_depth_with(&vertices, &faces, c, &mut scratch).expect("renders");
+            assert_eq!(reused, fresh);
+        }
     }
 }

@@ -30,7 +30,7 @@ use crate::formats::colmap::{Camera, CameraModel, Image};
 use crate::formats::image_size::ImageEncoding;
 use crate::formats::ply::{read_ply, PlyMesh};
 use crate::limits::Limits;
-use crate::raster::{render_depth_with, RasterCamera};
+use crate::raster::{render_depth_with, RasterCamera, RasterScratch};
 use crate::undistort::{pinhole_for_fisheye, Fisheye, UndistortMap};
 
 /// pyrender near / far planes of DUSt3R's preprocessing (scannetpp `render.yml`).
@@ -55,8 +55,8 @@ pub(crate) struct DslrReader<'a> {
     pub mesh: Result<PlyMesh, Fault>,
     pub mesh_file: PathBuf,
     pub plans: BTreeMap<u32, Result<CameraPlan, Fault>>,
-    /// The rasteriser's z-buffer, reused from view to view.
-    zbuf: Vec<f64>,
+    /// The rasteriser's buffers, reused from view to view.
+    raster: RasterScratch,
 }
 
 impl<'a> DslrReader<'a> {
@@ -76,7 +76,15 @@ impl<'a> DslrReader<'a> {
         };
         let ddir = scene_dir.join("dslr");
         let mdir = ddir.join("colmap");
-        Self { scene, ddir, mdir, mesh, mesh_file: mp, plans: BTreeMap::new(), zbuf: Vec::new() }
+        Self {
+            scene,
+            ddir,
+            mdir,
+            mesh,
+            mesh_file: mp,
+            plans: BTreeMap::new(),
+            raster: RasterScratch::default(),
+        }
     }
 
     fn plan(&mut self, cam: &Camera) -> Result<&CameraPlan, Fault> {
@@ -173,7 +181,7 @@ impl<'a> DslrReader<'a> {
             znear: ZNEAR,
             zfar: ZFAR,
         };
-        let mut z = render_depth_with(&mesh.vertices, &mesh.faces, &rc, &mut self.zbuf)
+        let mut z = render_depth_with(&mesh.vertices, &mesh.faces, &rc, &mut self.raster)
             .map_err(|e| Fault::new(&self.mesh_file, "bad_mesh", e))?;
         // A select, not a conditional store: vectorised.
         for (d, &m) in z.iter_mut().zip(&mask_u) {
