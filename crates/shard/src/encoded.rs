@@ -15,7 +15,7 @@ use crate::schema::{Limits, Schema};
 
 /// xxh3 of a schema's canonical JSON: identifies the schema an [`EncodedRecord`] was made for.
 pub(crate) fn schema_fingerprint(schema: &Schema) -> u64 {
-    xxhash_rust::xxh3::xxh3_64(&schema.to_json())
+    crate::hash::xxh3_64(&schema.to_json())
 }
 
 /// Encodes records for one schema and one set of [`Limits`]; cheap to clone, `Send + Sync`,

@@ -93,7 +93,7 @@ impl Header {
         b[24..32].copy_from_slice(&HEADER_LEN.to_le_bytes());
         b[32..40].copy_from_slice(&self.schema_len.to_le_bytes());
         b[40..48].copy_from_slice(&self.data_offset.to_le_bytes());
-        let h = xxhash_rust::xxh3::xxh3_64(&b[0..56]);
+        let h = crate::hash::xxh3_64(&b[0..56]);
         b[56..64].copy_from_slice(&h.to_le_bytes());
         b
     }

@@ -14,6 +14,7 @@
 //! * [`merge`]: copy runs of records of several sets into one ([`merge::concat_runs`]),
 //!   how partition outputs are merged byte-identically.
 //! * [`sample`]: deterministic demo data for tests and benchmarks.
+//! * [`hash`]: the format's XXH3-64 digests.
 //! * [`manifest`]: the manifest, [`ShardSet`] (global ids, key lookup) and
 //!   [`verify_manifest`].
 //!
@@ -55,6 +56,7 @@
 pub mod encoded;
 pub mod error;
 pub mod format;
+pub mod hash;
 pub mod manifest;
 pub mod merge;
 pub mod reader;

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use xxhash_rust::xxh3::{xxh3_64, Xxh3};
+use crate::hash::{xxh3_64, Xxh3};
 
 use crate::error::{Result, ShardError};
 use crate::format::{self, align64, align8, le_u16, le_u32, le_u64, Footer, Header};

@@ -247,7 +247,7 @@ impl<'r> Encoded<'r> {
     }
     /// xxh3 of the record bytes.
     pub fn xxh3(&self) -> u64 {
-        let mut h = xxhash_rust::xxh3::Xxh3::new();
+        let mut h = crate::hash::Xxh3::new();
         self.pieces().for_each(|p| h.update(p));
         h.digest()
     }

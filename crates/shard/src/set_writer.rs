@@ -263,7 +263,7 @@ impl ShardSetWriter {
         let (len, xxh3) = match &payload {
             Payload::Encoded(enc) => (enc.len(), enc.xxh3()),
             Payload::Ready(enc, xxh3) => (enc.len(), *xxh3),
-            Payload::Stored(b) => (b.len() as u64, xxhash_rust::xxh3::xxh3_64(b)),
+            Payload::Stored(b) => (b.len() as u64, crate::hash::xxh3_64(b)),
         };
         if self.full_for(len) {
             self.close_current()?;

@@ -7,7 +7,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use xxhash_rust::xxh3::Xxh3;
+use crate::hash::Xxh3;
 
 use crate::error::{Result, ShardError};
 use crate::format::{align8, Footer, Header, FOOTER_LEN, INDEX_ENTRY_LEN};

@@ -172,7 +172,7 @@ fn sequence_frames(
     limits: &Limits,
 ) -> Result<Vec<FrameAnnotation>, AdapterError> {
     let bytes = read_file(fa, Format::Jgz, limits)?;
-    let xxh3 = xxhash_rust::xxh3::xxh3_64(&bytes);
+    let xxh3 = geloc_shard::hash::xxh3_64(&bytes);
     // Held while parsing: a worker that needs the same category waits for the result.
     let mut cache = ANNOTATIONS.lock().unwrap_or_else(|p| p.into_inner());
     let hit = cache.iter().find(|g| g.xxh3 == xxh3 && g.path == fa);

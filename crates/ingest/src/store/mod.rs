@@ -280,7 +280,7 @@ pub enum StoreError {
 
 /// xxh3-64 of `bytes` as 16 lowercase hex digits.
 pub fn xxh3_hex(bytes: &[u8]) -> String {
-    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytes))
+    format!("{:016x}", geloc_shard::hash::xxh3_64(bytes))
 }
 
 #[cfg(test)]
