@@ -26,7 +26,8 @@
 #                                    [--driver bin|example] [--instructions] [DATASET ...]
 #        (defaults: 8 scenes x 16 frames, 3 runs, all datasets; SIZE = `default` (each layout
 #        writer's small default), `real` (each dataset's typical release size, see
-#        real_size below, and for Waymo release-like segments, see shape_of) or WxH for
+#        real_size below, and for Waymo and ScanNet++ release-like scene lengths, see
+#        shape_of) or WxH for
 #        every dataset; --driver example runs the same library calls
 #        through crates/ingest/examples/ingest_run.rs instead of the `geloc` binary, which
 #        needs fewer crates built)
@@ -50,7 +51,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,38p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,39p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -76,9 +77,15 @@ real_size() {
 # cameras) and S / 4 of them (at least 2): the same number of views as S scenes of F frames
 # would give, but each segment's set-up (five undistortion maps, built once per segment) is
 # shared by 4x more views, closer to a release segment, which shares it by 50x more.
+# ScanNet++ likewise gets S / 4 scenes (at least 2) of 4 F frames (4 F DSLR and 4 F iPhone
+# views each): its per-scene set-up (the fisheye and radial-tangential undistortion maps,
+# the mesh) is shared by 4x more views; a release scene has hundreds of DSLR images and
+# thousands of iPhone frames.
 shape_of() { # dataset -> "scenes frames"
   if [ "$SIZE" = real ] && [ "$1" = waymo ]; then
     echo "$(( SCENES / 4 > 2 ? SCENES / 4 : 2 )) $(( FRAMES * 5 ))"
+  elif [ "$SIZE" = real ] && [ "$1" = scannetpp ]; then
+    echo "$(( SCENES / 4 > 2 ? SCENES / 4 : 2 )) $(( FRAMES * 4 ))"
   else
     echo "$SCENES $FRAMES"
   fi
@@ -92,7 +99,8 @@ size_of() { # dataset -> "" (layout default) or WxH
 }
 
 WAYMO_SHAPE=""
-[ "$SIZE" != real ] || WAYMO_SHAPE=" (waymo: $(shape_of waymo | sed 's/ / segments x /') views)"
+[ "$SIZE" != real ] || WAYMO_SHAPE=" (waymo: $(shape_of waymo | sed 's/ / segments x /') views;\
+ scannetpp: $(shape_of scannetpp | sed 's/ / scenes x /') frames)"
 
 dir="$PROFILE"; [ "$PROFILE" = dev ] && dir=debug
 BOUND="$CARGO_TARGET_DIR/$dir/examples/codec_bound"
