@@ -114,7 +114,10 @@ pub fn encode_jpeg(img: &Rgb8, quality: u8) -> Result<Vec<u8>, String> {
 
 /// Encode a decoded image as 8-bit RGB PNG (tests and layouts use it to make inputs).
 pub fn encode_png(img: &Rgb8) -> Result<Vec<u8>, String> {
-    let mut out = Vec::new();
+    // Room for a PNG of half the raw size up front: the encoder appends chunk by chunk, and a
+    // vector grown by doubling from empty copies the output several times over and faults in
+    // every new buffer (a larger PNG grows this once more).
+    let mut out = Vec::with_capacity(img.data.len() / 2 + 4096);
     let enc = image::codecs::png::PngEncoder::new(&mut out);
     image::ImageEncoder::write_image(
         enc,
