@@ -147,6 +147,9 @@ impl Lens<'_> {
 
 /// Bits of the bilinear weights' fractional positions (1/2048 px).
 pub const FRAC_BITS: u32 = 11;
+
+/// Output pixels per block of the remap's block path ([`UndistortMap::remap_u8`]).
+const BLOCK: usize = 64;
 /// The map stores fractional positions with one more bit (1/4096 px, truncated), so that
 /// `frac >= 1/2` (nearest neighbour) is exact and the bilinear fraction is its half-up round.
 pub(crate) const STORE_SCALE: f64 = (1u32 << (FRAC_BITS + 1)) as f64;

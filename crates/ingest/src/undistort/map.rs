@@ -4,7 +4,7 @@
 
 use geloc_core::Intrinsics;
 
-use super::{Fisheye, Lens, SourceRegion, UndistortError, FRAC_BITS, ONE, STORE_SCALE};
+use super::{Fisheye, Lens, SourceRegion, UndistortError, BLOCK, FRAC_BITS, ONE, STORE_SCALE};
 
 /// One output pixel's bilinear sample: the top-left tap `off` (a source pixel index) and the
 /// fractions `qx, qy` in 1/2048 px (`0..=ONE`). A tap on the last column (row), whose
@@ -35,6 +35,9 @@ pub struct UndistortMap {
     pub(super) near: Vec<u32>,
     /// Runs `start..end` of output pixels outside the source image, in order.
     pub(super) outside: Vec<(u32, u32)>,
+    /// Per [`BLOCK`] output pixels (the block path of the remap): the first and the last
+    /// source row any bilinear tap of the block reads.
+    pub(super) block_rows: Vec<(u32, u32)>,
 }
 
 impl UndistortMap {
@@ -168,7 +171,8 @@ impl UndistortMap {
                 *bo = Bilinear { off: (ty * width + tx) as u32, qx: qx as u16, qy: qy as u16 };
             }
         }
-        Self { width, height, bil, near, outside }
+        let block_rows = block_rows(&bil, width, height);
+        Self { width, height, bil, near, outside, block_rows }
     }
 
     /// Sets the outside pixels of an output of `channels` values per pixel to 0.
@@ -219,4 +223,20 @@ impl UndistortMap {
         // `NO_SOURCE` is never a valid index (the map has fewer than 2^32 - 1 pixels).
         Ok(self.near.iter().map(|&j| src.get(j as usize).copied().unwrap_or(outside)).collect())
     }
+}
+
+/// [`UndistortMap::block_rows`] of the samples `bil` of a `width x height` map: per block of
+/// [`BLOCK`] samples, the smallest top-tap row and the largest bottom-tap row (the row below
+/// the top tap, at most the last row).
+fn block_rows(bil: &[Bilinear], width: usize, height: usize) -> Vec<(u32, u32)> {
+    let last = height.saturating_sub(1) as u32;
+    let w = width.max(1) as u32;
+    bil.chunks(BLOCK)
+        .map(|b| {
+            let rows = b.iter().map(|t| t.off / w);
+            let lo = rows.clone().min().unwrap_or(0);
+            let hi = rows.max().unwrap_or(0);
+            (lo, (hi + 1).min(last))
+        })
+        .collect()
 }

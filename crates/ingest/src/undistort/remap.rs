@@ -3,7 +3,7 @@
 //! and a checked per-tap path for small images and other channel counts.
 
 use super::map::Bilinear;
-use super::{UndistortError, UndistortMap, FRAC_BITS, HALF_SUM, ONE};
+use super::{UndistortError, UndistortMap, BLOCK, FRAC_BITS, HALF_SUM, ONE};
 
 impl UndistortMap {
     /// Bilinear taps of output pixel `b`, the general (checked) form: the top-left source
@@ -112,6 +112,23 @@ impl UndistortMap {
             return None;
         }
         let w32 = u32::try_from(w).ok()?;
+        // `invalid_before[y]`: how many of the mask's rows above row `y` hold an invalid
+        // (below 255) pixel. A block whose source rows are all valid resamples to 255
+        // everywhere (all its taps are 255 and the weights sum to `ONE^2`): its mask taps are
+        // neither gathered nor blended.
+        let mut invalid_before: Vec<u32> = Vec::with_capacity(if M { h + 1 } else { 0 });
+        if M {
+            invalid_before.push(0);
+            let mut n_bad = 0u32;
+            for row in mask.chunks_exact(w) {
+                n_bad += u32::from(!row.iter().fold(true, |ok, &m| ok & (m == 255)));
+                invalid_before.push(n_bad);
+            }
+        }
+        let all_valid = |(lo, hi): (u32, u32)| {
+            let at = |y: usize| invalid_before.get(y).copied();
+            matches!((at(lo as usize), at(hi as usize + 1)), (Some(a), Some(b)) if a == b)
+        };
         geloc_core::simd::dispatch(
             #[inline(always)]
             || {
@@ -123,7 +140,7 @@ impl UndistortMap {
                     Vec::with_capacity(if M { nblocks } else { 0 });
                 // The last block is padded with tap 0 (inside: the image is at least 2 x 2).
                 let pad = Bilinear { off: 0, qx: 0, qy: 0 };
-                for bils in self.bil.chunks(BLOCK) {
+                for (bi, bils) in self.bil.chunks(BLOCK).enumerate() {
                     let mut block = [pad; BLOCK];
                     let block = match <&[Bilinear; BLOCK]>::try_from(bils) {
                         Ok(full) => full,
@@ -132,9 +149,17 @@ impl UndistortMap {
                             &block
                         }
                     };
-                    st.gather::<C, M>(block, src, mask, w32);
-                    st.split::<C>();
-                    st.blend_block::<C>(M);
+                    let rows = self.block_rows.get(bi).copied();
+                    if M && rows.is_some_and(all_valid) {
+                        st.gather::<C, false>(block, src, mask, w32);
+                        st.split::<C>();
+                        st.blend_block::<C>(false);
+                        st.res[3] = [255; BLOCK];
+                    } else {
+                        st.gather::<C, M>(block, src, mask, w32);
+                        st.split::<C>();
+                        st.blend_block::<C>(M);
+                    }
                     let mut px = [0u8; 3 * BLOCK];
                     for (k, p) in px.chunks_exact_mut(C).enumerate().take(BLOCK) {
                         for (c, v) in p.iter_mut().enumerate() {
@@ -172,9 +197,6 @@ impl UndistortMap {
         Ok(m)
     }
 }
-
-/// Output pixels per block of [`UndistortMap::remap_u8`]'s block path.
-const BLOCK: usize = 64;
 
 /// One block of the block path, planar (index `k` = pixel of the block): the 8 source bytes
 /// from the top-left and from the bottom-left tap (`top`, `bot`, little-endian), the words of

@@ -201,7 +201,11 @@ fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
     let mut r = rng(5);
     let rgb: Vec<u8> = (0..w * h * 3).map(|_| (r() * 256.0) as u8).collect();
     for map in [&random, &smooth] {
-        for invalid in [vec![], vec![0], vec![w * h / 2, w * h / 2 + 1], vec![w * h - 1]] {
+        // (And an anonymised rectangle, as the DSLR masks have: blocks whose source rows
+        // are all valid skip the mask's taps, the others blend them.)
+        let rect: Vec<usize> =
+            (h / 3..h / 2).flat_map(|v| (w / 2..w / 2 + w / 6).map(move |u| v * w + u)).collect();
+        for invalid in [vec![], vec![0], vec![w * h / 2, w * h / 2 + 1], vec![w * h - 1], rect] {
             let mut mask = vec![255u8; w * h];
             for &i in &invalid {
                 mask[i] = 17;
@@ -212,7 +216,8 @@ fn fused_mask_of_valid_blocks_equals_the_separate_remap() {
             // The middle of the image is sampled by the smooth map: its invalid pixels show.
             let zeros = m.iter().filter(|&&v| v == 0).count();
             if std::ptr::eq(map, &smooth) {
-                assert_eq!(zeros > 0, invalid.contains(&(w * h / 2)), "{invalid:?}");
+                let sampled = invalid.contains(&(w * h / 2)) || invalid.len() > 2;
+                assert_eq!(zeros > 0, sampled, "{invalid:?}");
             }
         }
     }
