@@ -111,6 +111,24 @@ impl UndistortMap {
         region: SourceRegion,
         mut source: impl FnMut(f64, f64) -> (f64, f64),
     ) -> Self {
+        Self::from_normalized_rows(k, width, height, region, |b, cols, out| {
+            for (o, &a) in out.iter_mut().zip(cols) {
+                *o = source(a, b);
+            }
+        })
+    }
+
+    /// [`UndistortMap::from_normalized`] with the source positions given a row at a time:
+    /// `source_row(b, cols, out)` writes the position of every normalised column `cols[u]`
+    /// at normalised row `b` into `out[u]` (rows in order), so that a lens model can compute
+    /// a row in one loop the compiler vectorises.
+    pub fn from_normalized_rows(
+        k: &Intrinsics,
+        width: usize,
+        height: usize,
+        region: SourceRegion,
+        mut source_row: impl FnMut(f64, &[f64], &mut [(f64, f64)]),
+    ) -> Self {
         let (wm, hm) = ((width as f64) - 1.0, (height as f64) - 1.0);
         let inside = |s: f64, m: f64| match region {
             SourceRegion::Closed => (0.0..=m).contains(&s),
@@ -134,7 +152,8 @@ impl UndistortMap {
         for (v, (brow, nrow)) in rows.enumerate() {
             let b = (v as f64 - k.cy) / k.fy;
             pos.clear();
-            pos.extend(cols.iter().map(|&a| source(a, b)));
+            pos.resize(width, (0.0, 0.0));
+            source_row(b, &cols, &mut pos);
             for (u, ((bo, no), &(sx, sy))) in
                 brow.iter_mut().zip(nrow.iter_mut()).zip(&pos).enumerate()
             {

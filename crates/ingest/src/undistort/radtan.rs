@@ -162,18 +162,43 @@ pub fn pinhole_and_map_for_radtan(
 ) -> Result<(Intrinsics, UndistortMap), UndistortError> {
     let k = new_camera(cam, width, height)?;
     let (wm, hm) = ((width as f64) - 1.0, (height as f64) - 1.0);
-    let (mut pixel, mut fold) = (0usize, None);
-    let map = UndistortMap::from_normalized(&k, width, height, SourceRegion::Closed, |a, b| {
-        let (sx, sy) = cam.project_normalized(a, b);
-        if fold.is_none() && (0.0..=wm).contains(&sx) && (0.0..=hm).contains(&sy) {
-            let det = cam.jacobian_det(a, b);
-            if det.is_nan() || det <= 0.0 {
-                fold = Some((pixel % width, pixel / width, det));
+    let (mut v, mut fold) = (0usize, None);
+    let map = UndistortMap::from_normalized_rows(
+        &k,
+        width,
+        height,
+        SourceRegion::Closed,
+        |b, cols, out| {
+            // The row's positions, then whether any position inside the image folds over: two
+            // branch-free loops (vectorised on the wide paths, the same bits on every path).
+            geloc_core::simd::dispatch(
+                #[inline(always)]
+                || {
+                    for (o, &a) in out.iter_mut().zip(cols) {
+                        *o = cam.project_normalized(a, b);
+                    }
+                },
+            );
+            if fold.is_none() {
+                let folds = |a: f64, (sx, sy): (f64, f64)| {
+                    let det = cam.jacobian_det(a, b);
+                    let inside = (0.0..=wm).contains(&sx) & (0.0..=hm).contains(&sy);
+                    (inside & (det.is_nan() | (det <= 0.0)), det)
+                };
+                let any = geloc_core::simd::dispatch(
+                    #[inline(always)]
+                    || cols.iter().zip(out.iter()).fold(false, |acc, (&a, &p)| acc | folds(a, p).0),
+                );
+                if any {
+                    fold = cols.iter().zip(out.iter()).enumerate().find_map(|(u, (&a, &p))| {
+                        let (bad, det) = folds(a, p);
+                        bad.then_some((u, v, det))
+                    });
+                }
             }
-        }
-        pixel += 1;
-        (sx, sy)
-    });
+            v += 1;
+        },
+    );
     if let Some((u, v, det)) = fold {
         return Err(UndistortError::BadCamera(format!(
             "OPENCV distortion {:?} is not invertible: it folds over at output pixel \
@@ -232,4 +257,25 @@ mod tests {
         let e = pinhole_for_radtan(&fold, 320, 240).unwrap_err().to_string();
         assert!(e.contains("not invertible") || e.contains("no positive scale"), "{e}");
     }
+
+    #[test]
+    fn a_fold_is_reported_at_its_first_pixel() {
+        // The row-wise check finds the pixel a plain row-major scan finds first.
+        let fold = RadTan { k: [-0.9, 0.0, 0.0, 0.0], ..cam() };
+        let (w, h) = (320, 240);
+        let k = new_camera(&fold, w, h).expect("a pinhole for the folding camera");
+        let (wm, hm) = ((w - 1) as f64, (h - 1) as f64);
+        let first = (0..h)
+            .flat_map(|v| (0..w).map(move |u| (u, v)))
+            .find(|&(u, v)| {
+                let (a, b) = ((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy);
+                let (sx, sy) = fold.project_normalized(a, b);
+                let det = fold.jacobian_det(a, b);
+                (0.0..=wm).contains(&sx) && (0.0..=hm).contains(&sy) && (det.is_nan() || det <= 0.0)
+            })
+            .expect("the camera folds inside the image");
+        let e = pinhole_and_map_for_radtan(&fold, w, h).expect_err("refused").to_string();
+        assert!(e.contains(&format!("output pixel ({}, {})", first.0, first.1)), "{e} {first:?}");
+    }
+
 }
