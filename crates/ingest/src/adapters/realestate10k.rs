@@ -39,7 +39,8 @@
 //! `missing_depth` / `bad_depth` (so a store never mixes views with and without depth). Intrinsics are de-normalised for the
 //! actual frame size and poses inverted from world-to-camera by `geloc_core::convert`
 //! (this file does no convention arithmetic). A frame without an image, or with an
-//! unreadable image or invalid camera, is reported as a [`Skip`], not an error.
+//! unreadable image or invalid camera, is reported as a [`Skip`](crate::adapter::Skip), not
+//! an error.
 
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,8 @@
 //! ScanNet++ raw release (datasets.md §2.1-2.5): per scene `<root>/data/<scene_id>/`, the
 //! iPhone stream (`iphone/{rgb, rgb_masks, depth.bin | depth, colmap}`, after the toolkit's
-//! `prepare_iphone_data.py` RGB extraction; [`iphone`]) and the DSLR stream
+//! `prepare_iphone_data.py` RGB extraction; module `iphone`) and the DSLR stream
 //! (`dslr/{resized_images, resized_anon_masks, colmap}` with depth rendered from
-//! `scans/mesh_aligned_0.05.ply`; [`dslr`]).
+//! `scans/mesh_aligned_0.05.ply`; module `dslr`).
 //!
 //! Scenes are the `<scene_id>`s with an `iphone/colmap/` or a `dslr/colmap/` model. A scene's
 //! frames are the images of both models (a v2 `iphone/` or `video/` name prefix is stripped),
