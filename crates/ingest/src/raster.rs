@@ -34,7 +34,7 @@
 //! triangle wholly behind the near plane or wholly beyond one image border (outcodes of its
 //! corners) covers no pixel centre and is skipped before any per-triangle work, which on a
 //! scan mesh is most of them; a triangle in front of the near plane takes its corners'
-//! projections (the operations [`clip_project`] would do on the same values), the others are
+//! projections (the operations `clip_project` would do on the same values), the others are
 //! clipped. A 1M-triangle room at 1752x1168 renders in 18 ms on one core (47 ms without the
 //! culling and buffer reuse; `examples/raster_bench.rs room`).
 //!
@@ -154,7 +154,7 @@ const FACE_CHUNK: usize = 16384;
 /// (right of the last, above the first row, below the last) is skipped: it covers no pixel
 /// centre (its column or row range is empty), so the output is the one of clipping and
 /// drawing it. A triangle in front of the near plane takes its corners' projections, the
-/// same operations on the same values as [`clip_project`] (which clips the others), so the
+/// same operations on the same values as `clip_project` (which clips the others), so the
 /// output does not depend on this path either.
 pub fn render_depth_with(
     vertices: &[[f64; 3]],

@@ -112,7 +112,7 @@ pub fn parse_float3(buf: &[u8], limits: &Limits) -> Result<Float3, ErrorKind> {
 /// Reads a `.float3` file.
 ///
 /// 1D and 2D arrays (depth maps, poses, intrinsics) are decoded from the file in chunks
-/// straight into the output ([`stream_samples`]); 3D arrays and anything unusual (an error, a
+/// straight into the output (`stream_samples`); 3D arrays and anything unusual (an error, a
 /// long header) read the whole file and go through [`parse_float3`], which gives the same
 /// result.
 pub fn read_float3(path: &Path, limits: &Limits) -> Result<Float3, FormatError> {

@@ -237,7 +237,7 @@ pub(crate) fn stream_samples<P, H>(
 /// Reads a `.pfm` file.
 ///
 /// The rows are decoded from the file in chunks straight into the output
-/// ([`stream_samples`]); anything unusual (an error, a long header) re-reads the whole file
+/// (`stream_samples`); anything unusual (an error, a long header) re-reads the whole file
 /// and goes through [`parse_pfm`], which gives the same result.
 pub fn read_pfm(path: &Path, limits: &Limits) -> Result<PfmImage, FormatError> {
     let header = |head: &[u8]| {

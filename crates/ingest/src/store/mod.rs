@@ -52,8 +52,8 @@ pub const MAX_META_BYTES: u64 = 256 << 20;
 /// | `rgb_encoding` | utf8 | | `jpeg` or `png` |
 /// | `width`, `height` | u32 | [] | image size in pixels |
 /// | `depth` | f32 | [h, w] | zstd, z-depth, 0 = invalid; `[0, 0]` when absent |
-/// | `intrinsics` | f64 | [4] | fx, fy, cx, cy (pixel-centre convention) |
-/// | `world_from_cam` | f64 | [16] | 4x4 row-major camera-to-world |
+/// | `intrinsics` | f64 | `[4]` | fx, fy, cx, cy (pixel-centre convention) |
+/// | `world_from_cam` | f64 | `[16]` | 4x4 row-major camera-to-world |
 /// | `metric`, `has_depth`, `depth_source` | u8 | [] | 0/1, 0/1, 0 none 1 dataset 2 external |
 /// | `source` | utf8 | | source file, relative to the dataset root when under it |
 /// | `preprocessing` | utf8 | | compact JSON of what was done to the view |

@@ -277,5 +277,4 @@ mod tests {
         let e = pinhole_and_map_for_radtan(&fold, w, h).expect_err("refused").to_string();
         assert!(e.contains(&format!("output pixel ({}, {})", first.0, first.1)), "{e} {first:?}");
     }
-
 }

@@ -14,7 +14,7 @@
 //!   (both roundings are monotone), so that largest value is the one of the *smallest* `q` of
 //!   the neighbourhood, and it is infinite exactly when some neighbour has `q <= 0`. So one
 //!   division per depth pixel is needed, and the test is the reference's.
-//! * Pass 1 sets up every triangle once and keeps, per tile of [`TILE`]² pixels, the largest
+//! * Pass 1 sets up every triangle once and keeps, per tile of `TILE`² pixels, the largest
 //!   of the upper bounds of the `1/z` the triangles touching the tile can write (its corners'
 //!   largest `1/z`, widened by a rigorous rounding margin, `lanes::setup`). A depth whose own
 //!   pixel's bound already keeps it (`pass2::visible_by_bound`: the test is monotone in `q`, and the
@@ -26,7 +26,7 @@
 //!   Pass 1 keeps each drawn triangle as its three point indices and its box (28 bytes, not
 //!   its 72 bytes of corners): pass 2 reads the corners' `(u, v, 1/z)` again from the
 //!   projection only for triangles with a masked pixel (the same values, so the same result).
-//!   The enumeration, [`setup`] and the per-triangle work are inlined into one loop.
+//!   The enumeration, `setup` and the per-triangle work are inlined into one loop.
 //!
 //! The `1/z` buffer, the masks, bounds and triangles live in a [`HiddenScratch`] reused from
 //! view to view: only masked pixels are reset, written and read, so no full-image buffer is
