@@ -120,8 +120,8 @@ impl UndistortMap {
 
     /// [`UndistortMap::from_normalized`] with the source positions given a row at a time:
     /// `source_row(b, cols, out)` writes the position of every normalised column `cols[u]`
-    /// at normalised row `b` into `out[u]` (rows in order), so that a lens model can compute
-    /// a row in one loop the compiler vectorises.
+    /// at normalised row `b` into `out[u]` (rows in order; `out` holds the previous row on
+    /// entry), so that a lens model can compute a row in one loop the compiler vectorises.
     pub fn from_normalized_rows(
         k: &Intrinsics,
         width: usize,
@@ -147,12 +147,11 @@ impl UndistortMap {
         let addressable = n < NO_SOURCE as usize && width.max(height) <= i32::MAX as usize;
         let rows = bil.chunks_exact_mut(width.max(1)).zip(near.chunks_exact_mut(width.max(1)));
         // The source positions of one row: computed first, then converted (two simple loops).
-        let mut pos: Vec<(f64, f64)> = Vec::with_capacity(width);
+        // (Every row's positions overwrite the previous row's: one buffer, zeroed once.)
+        let mut pos: Vec<(f64, f64)> = vec![(0.0, 0.0); width];
         let last = (width.saturating_sub(1), height.saturating_sub(1));
         for (v, (brow, nrow)) in rows.enumerate() {
             let b = (v as f64 - k.cy) / k.fy;
-            pos.clear();
-            pos.resize(width, (0.0, 0.0));
             source_row(b, &cols, &mut pos);
             for (u, ((bo, no), &(sx, sy))) in
                 brow.iter_mut().zip(nrow.iter_mut()).zip(&pos).enumerate()
