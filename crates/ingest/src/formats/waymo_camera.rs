@@ -56,17 +56,11 @@ pub fn distort(d: &Distortion, x: f64, y: f64) -> (f64, f64) {
 /// `[0, W-1) x [0, H-1)` only (both bilinear taps in the image), bilinearly in the fixed point
 /// of [`crate::undistort`] (1/2048 px).
 pub fn undistort_map(k: &Intrinsics, d: &Distortion, w: usize, h: usize) -> UndistortMap {
-    // A row at a time, in a loop vectorised on the wide paths (the same bits on every path).
-    UndistortMap::from_normalized_rows(k, w, h, SourceRegion::HalfOpen, |b, cols, out| {
-        geloc_core::simd::dispatch(
-            #[inline(always)]
-            || {
-                for (o, &a) in out.iter_mut().zip(cols) {
-                    let (xd, yd) = distort(d, a, b);
-                    *o = (k.fx * xd + k.cx, k.fy * yd + k.cy);
-                }
-            },
-        )
+    // (Per pixel, not `from_normalized_rows` with a vectorised row loop: that ran 4 % fewer
+    // instructions on a Waymo ingest but took 1-5 % more CPU time, 5 of 5 alternating runs.)
+    UndistortMap::from_normalized(k, w, h, SourceRegion::HalfOpen, |a, b| {
+        let (xd, yd) = distort(d, a, b);
+        (k.fx * xd + k.cx, k.fy * yd + k.cy)
     })
 }
 
