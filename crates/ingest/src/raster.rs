@@ -473,6 +473,16 @@ fn boundary(mut a: usize, mut b: usize, flipped: impl Fn(usize) -> bool) -> usiz
 mod tests {
     use super::*;
 
+    /// Uniform numbers in [0, 1) from a xorshift64 generator seeded with `s`.
+    fn xorshift(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     /// The plain per-pixel loop the module docs define (every bbox pixel tested, `z = 1 / (1/z)`
     /// per fragment, min-z buffer), the reference the fast path must equal bit for bit.
     fn reference(t: &ScreenTri, zbuf: &mut [f64], w: usize, h: usize, zfar: f64) {
@@ -513,13 +523,7 @@ mod tests {
     fn fast_rasteriser_equals_the_plain_loop_bit_for_bit() {
         let (w, h) = (97usize, 61usize);
         let k = Intrinsics { fx: 70.0, fy: 68.0, cx: 48.3, cy: 30.1 };
-        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = xorshift(0x9e37_79b9_7f4a_7c15);
         let (znear, zfar) = (0.05, 6.0);
         let mut tris = Vec::new();
         for i in 0..3000 {
@@ -568,13 +572,7 @@ mod tests {
         // loop, bit for bit, and drawing only the faces it may cull must change the image.
         let (w, h) = (83usize, 57usize);
         let k = Intrinsics { fx: 60.0, fy: 61.0, cx: 41.2, cy: 27.9 };
-        let mut s = 0x2545_f491_4f6c_dd1d_u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = xorshift(0x2545_f491_4f6c_dd1d);
         let r = nalgebra::Rotation3::from_euler_angles(0.1, -0.2, 0.05).into_inner();
         let pose =
             WorldFromCam::from_rt(&r, &nalgebra::Vector3::new(0.3, -0.1, 0.2)).expect("a rotation");
