@@ -113,8 +113,6 @@ pub fn render_depth(
 /// zeroing each page) on every view.
 #[derive(Debug, Default)]
 pub struct RasterScratch {
-    /// Vertices in the camera frame.
-    cam_pts: Vec<[f64; 3]>,
     /// Per vertex: its projection and outcode.
     screen: Vec<ScreenVertex>,
     /// The projected triangles of each [`FACE_CHUNK`] faces, in face order (kept apart, so
@@ -179,41 +177,42 @@ pub fn render_depth_with(
     let k = cam.intrinsics;
     let znear = cam.znear;
     let cam_from_world = cam.world_from_cam.inverse();
-    let RasterScratch { cam_pts, screen, tris, bins, zbuf } = scratch;
-    cam_pts.clear();
-    cam_pts.resize(vertices.len(), [0.0; 3]);
+    let RasterScratch { screen, tris, bins, zbuf } = scratch;
+    let to_cam = |v: &[f64; 3]| {
+        let p = cam_from_world.apply(&Point3::new(v[0], v[1], v[2]));
+        [p.x, p.y, p.z]
+    };
     screen.clear();
     screen.resize(vertices.len(), ScreenVertex::default());
     let (wm, hm) = ((w - 1) as f64, (h - 1) as f64);
-    let chunks = vertices.par_chunks(VERTEX_CHUNK);
-    let out = cam_pts.par_chunks_mut(VERTEX_CHUNK).zip(screen.par_chunks_mut(VERTEX_CHUNK));
-    chunks.zip(out).for_each(|(vs, (cp, sv))| {
-        for ((v, q), s) in vs.iter().zip(cp.iter_mut()).zip(sv.iter_mut()) {
-            let p = cam_from_world.apply(&Point3::new(v[0], v[1], v[2]));
-            *q = [p.x, p.y, p.z];
-            *s = if p.z >= znear {
-                let uv = [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z];
-                let cu = if uv[0] < 0.0 {
-                    LEFT
-                } else if uv[0] > wm {
-                    RIGHT
+    vertices.par_chunks(VERTEX_CHUNK).zip(screen.par_chunks_mut(VERTEX_CHUNK)).for_each(
+        |(vs, sv)| {
+            for (v, s) in vs.iter().zip(sv.iter_mut()) {
+                let c = to_cam(v);
+                *s = if c[2] >= znear {
+                    let uv = project(&c, &k);
+                    let cu = if uv[0] < 0.0 {
+                        LEFT
+                    } else if uv[0] > wm {
+                        RIGHT
+                    } else {
+                        0
+                    };
+                    let cv = if uv[1] < 0.0 {
+                        ABOVE
+                    } else if uv[1] > hm {
+                        BELOW
+                    } else {
+                        0
+                    };
+                    ScreenVertex { p: uv, code: cu | cv }
                 } else {
-                    0
+                    ScreenVertex { p: [0.0; 3], code: BEHIND }
                 };
-                let cv = if uv[1] < 0.0 {
-                    ABOVE
-                } else if uv[1] > hm {
-                    BELOW
-                } else {
-                    0
-                };
-                ScreenVertex { p: uv, code: cu | cv }
-            } else {
-                ScreenVertex { p: [0.0; 3], code: BEHIND }
-            };
-        }
-    });
-    let (cam_pts, screen) = (&*cam_pts, &*screen);
+            }
+        },
+    );
+    let screen = &*screen;
     tris.resize_with(faces.len().div_ceil(FACE_CHUNK), Vec::new);
     faces.par_chunks(FACE_CHUNK).zip(tris.par_iter_mut()).for_each(|(fs, out)| {
         out.clear();
@@ -225,11 +224,10 @@ pub fn render_depth_with(
             if (a.code | b.code | c.code) & BEHIND == 0 {
                 out.extend(screen_tri([a.p, b.p, c.p], h));
             } else {
-                out.extend(
-                    clip_project(&f.map(|i| cam_pts[i as usize]), znear, &k, h)
-                        .into_iter()
-                        .flatten(),
-                );
+                // (Across the near plane, rare: the corners are transformed again, the same
+                // operations on the same values as the vertex pass.)
+                let corners = f.map(|i| to_cam(&vertices[i as usize]));
+                out.extend(clip_project(&corners, znear, &k, h).into_iter().flatten());
             }
         }
     });
@@ -314,11 +312,19 @@ fn clip_project(c: &[[f64; 3]; 3], znear: f64, k: &Intrinsics, h: usize) -> [Opt
     if n < 3 {
         return out;
     }
-    let proj = poly.map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy, 1.0 / p[2]]);
+    let proj = poly.map(|p| project(&p, k));
     for (slot, i) in out.iter_mut().zip(1..n - 1) {
         *slot = screen_tri([proj[0], proj[i], proj[i + 1]], h);
     }
     out
+}
+
+/// `(u, v, 1/z)` of a camera-frame point in front of the camera (the one projection both
+/// the vertex pass and [`clip_project`] use, so an unclipped triangle gets the same corners
+/// either way).
+#[inline(always)]
+fn project(p: &[f64; 3], k: &Intrinsics) -> [f64; 3] {
+    [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy, 1.0 / p[2]]
 }
 
 /// The triangle of projected corners `p` with its row range in an image of `h` rows (`None`:

@@ -112,7 +112,8 @@ pub fn encode_jpeg(img: &Rgb8, quality: u8) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// Encode a decoded image as 8-bit RGB PNG (tests and layouts use it to make inputs).
+/// Encode a decoded image as 8-bit RGB PNG (the undistorted ScanNet++ DSLR images, the codec
+/// bound, tests).
 pub fn encode_png(img: &Rgb8) -> Result<Vec<u8>, String> {
     // Room for a PNG of half the raw size up front: the encoder appends chunk by chunk, and a
     // vector grown by doubling from empty copies the output several times over and faults in

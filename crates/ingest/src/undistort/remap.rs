@@ -149,16 +149,16 @@ impl UndistortMap {
                             &block
                         }
                     };
-                    let rows = self.block_rows.get(bi).copied();
-                    if M && rows.is_some_and(all_valid) {
-                        st.gather::<C, false>(block, src, mask, w32);
-                        st.split::<C>();
-                        st.blend_block::<C>(false);
-                        st.res[3] = [255; BLOCK];
+                    let mask_taps = M && !self.block_rows.get(bi).copied().is_some_and(all_valid);
+                    if mask_taps {
+                        st.gather::<C, true>(block, src, mask, w32);
                     } else {
-                        st.gather::<C, M>(block, src, mask, w32);
-                        st.split::<C>();
-                        st.blend_block::<C>(M);
+                        st.gather::<C, false>(block, src, mask, w32);
+                    }
+                    st.split::<C>();
+                    st.blend_block::<C>(mask_taps);
+                    if M && !mask_taps {
+                        st.res[3] = [255; BLOCK];
                     }
                     let mut px = [0u8; 3 * BLOCK];
                     for (k, p) in px.chunks_exact_mut(C).enumerate().take(BLOCK) {
