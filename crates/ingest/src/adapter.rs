@@ -115,8 +115,119 @@ pub enum SceneItem {
     Skipped(Skip),
 }
 
-/// The consumer of a scene's items; `ControlFlow::Break` asks the adapter to stop.
-pub type Sink<'a> = dyn FnMut(SceneItem) -> ControlFlow<()> + 'a;
+/// The consumer of a scene's items, in frame order; `ControlFlow::Break` asks the adapter to
+/// stop.
+///
+/// An adapter hands items over one at a time ([`Sink::send`]) or builds them in parallel
+/// ([`Sink::send_parallel`]: per-frame work on the current rayon pool, in bounded batches,
+/// delivered in input order, so the result does not depend on the thread count). The ingest
+/// run's sink also encodes each view inside the parallel part; [`Sink::new`] wraps a plain
+/// closure (tests, tools), which receives the items as they are.
+pub struct Sink<'a> {
+    inner: SinkInner<'a>,
+}
+
+enum SinkInner<'a> {
+    Plain(&'a mut (dyn FnMut(SceneItem) -> ControlFlow<()> + 'a)),
+    Staged {
+        prepare: &'a (dyn Fn(SceneItem) -> Staged + Sync + 'a),
+        accept: &'a mut (dyn FnMut(Staged) -> ControlFlow<()> + 'a),
+    },
+}
+
+/// A scene item after the ingest run's per-item stage ([`Sink::staged`]).
+pub(crate) enum Staged {
+    /// An encoded view.
+    View(Box<crate::store::EncodedView>),
+    /// A view counted and dropped (dry runs).
+    Counted,
+    /// A skipped frame (by the adapter or by the stage).
+    Skip(Box<crate::ingest_log::SkipEntry>),
+}
+
+impl fmt::Debug for Sink<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let kind = match self.inner {
+            SinkInner::Plain(_) => "plain",
+            SinkInner::Staged { .. } => "staged",
+        };
+        f.debug_struct("Sink").field("kind", &kind).finish()
+    }
+}
+
+/// Inputs per thread of one [`Sink::send_parallel`] batch: the results of a batch are held
+/// until the batch ends, so this bounds the items in flight, and with several per thread an
+/// idle thread finds work to steal.
+const BATCH_PER_THREAD: usize = 4;
+
+/// The inputs of one [`Sink::send_parallel`] batch on the current rayon pool.
+pub(crate) fn batch_len() -> usize {
+    BATCH_PER_THREAD * rayon::current_num_threads().max(1)
+}
+
+impl<'a> Sink<'a> {
+    /// A sink that hands every item to `f`, in order.
+    pub fn new(f: &'a mut (dyn FnMut(SceneItem) -> ControlFlow<()> + 'a)) -> Self {
+        Sink { inner: SinkInner::Plain(f) }
+    }
+
+    /// The ingest run's sink: `prepare` (encoding) runs inside the parallel part of
+    /// [`Sink::send_parallel`], `accept` receives the results in order.
+    pub(crate) fn staged(
+        prepare: &'a (dyn Fn(SceneItem) -> Staged + Sync + 'a),
+        accept: &'a mut (dyn FnMut(Staged) -> ControlFlow<()> + 'a),
+    ) -> Self {
+        Sink { inner: SinkInner::Staged { prepare, accept } }
+    }
+
+    /// Delivers one item.
+    pub fn send(&mut self, item: SceneItem) -> ControlFlow<()> {
+        match &mut self.inner {
+            SinkInner::Plain(f) => f(item),
+            SinkInner::Staged { prepare, accept } => accept(prepare(item)),
+        }
+    }
+
+    /// Builds the items of `inputs` with `make` on the current rayon pool and delivers them
+    /// in input order (each input's items in the order `make` returns them). Inputs are
+    /// taken in batches of a few per thread; when the sink asks to stop, the rest of the
+    /// batch is dropped and no further batch is started.
+    pub fn send_parallel<T: Send>(
+        &mut self,
+        inputs: Vec<T>,
+        make: impl Fn(T) -> Vec<SceneItem> + Sync,
+    ) -> ControlFlow<()> {
+        use rayon::prelude::*;
+        let batch = batch_len();
+        let mut rest = inputs.into_iter();
+        loop {
+            let inputs: Vec<T> = rest.by_ref().take(batch).collect();
+            if inputs.is_empty() {
+                return ControlFlow::Continue(());
+            }
+            match &mut self.inner {
+                SinkInner::Plain(f) => {
+                    let out: Vec<Vec<SceneItem>> =
+                        inputs.into_par_iter().with_max_len(1).map(&make).collect();
+                    for item in out.into_iter().flatten() {
+                        f(item)?;
+                    }
+                }
+                SinkInner::Staged { prepare, accept } => {
+                    let prepare = &**prepare;
+                    let out: Vec<Vec<Staged>> = inputs
+                        .into_par_iter()
+                        .with_max_len(1)
+                        .map(|t| make(t).into_iter().map(prepare).collect())
+                        .collect();
+                    for item in out.into_iter().flatten() {
+                        accept(item)?;
+                    }
+                }
+            }
+        }
+    }
+}
 
 /// Errors that make a scene (or a whole root) unusable.
 #[derive(Debug, thiserror::Error)]
@@ -317,5 +428,121 @@ mod tests {
         let mut names = b.names();
         names.dedup();
         assert_eq!(names.len(), b.iter().count());
+    }
+
+    fn skip(i: usize) -> SceneItem {
+        SceneItem::Skipped(Skip {
+            scene: "s".into(),
+            frame_id: Some(format!("{i:04}")),
+            path: PathBuf::from(format!("{i}.png")),
+            reason: "missing_image",
+            detail: String::new(),
+        })
+    }
+
+    fn id(item: &SceneItem) -> String {
+        match item {
+            SceneItem::Skipped(s) => s.frame_id.clone().unwrap_or_default(),
+            SceneItem::View(v) => v.frame_id.clone(),
+        }
+    }
+
+    #[test]
+    fn send_parallel_keeps_input_order_and_bounds_the_batch() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        for threads in [1, 2, 4] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let (live, peak) = (AtomicUsize::new(0), AtomicUsize::new(0));
+            let mut got = Vec::new();
+            let mut f = |item: SceneItem| {
+                // Every item of a batch is built before the first is delivered.
+                live.store(0, Ordering::SeqCst);
+                got.push(id(&item));
+                ControlFlow::Continue(())
+            };
+            let flow = pool.install(|| {
+                Sink::new(&mut f).send_parallel((0..50).collect(), |i: usize| {
+                    peak.fetch_max(live.fetch_add(1, Ordering::SeqCst) + 1, Ordering::SeqCst);
+                    // Later inputs finish first, to exercise reordering.
+                    std::thread::sleep(std::time::Duration::from_micros((50 - i as u64) * 20));
+                    vec![skip(2 * i), skip(2 * i + 1)]
+                })
+            });
+            assert_eq!(flow, ControlFlow::Continue(()));
+            let want: Vec<String> = (0..100).map(|i| format!("{i:04}")).collect();
+            assert_eq!(got, want, "{threads} threads");
+            let batch = BATCH_PER_THREAD * threads;
+            assert!(peak.load(Ordering::SeqCst) <= batch, "{threads} threads: batch exceeded");
+        }
+    }
+
+    #[test]
+    fn send_parallel_stops_when_asked_and_stages_in_parallel() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let made = AtomicUsize::new(0);
+        let mut got = Vec::new();
+        let mut f = |item: SceneItem| {
+            got.push(id(&item));
+            if got.len() == 3 {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        };
+        let flow = pool.install(|| {
+            Sink::new(&mut f).send_parallel((0..100).collect(), |i: usize| {
+                made.fetch_add(1, Ordering::SeqCst);
+                vec![skip(i)]
+            })
+        });
+        assert_eq!(flow, ControlFlow::Break(()));
+        assert_eq!(got, ["0000", "0001", "0002"]);
+        assert_eq!(made.load(Ordering::SeqCst), 2 * BATCH_PER_THREAD, "one batch only");
+
+        // A staged sink: `prepare` runs on the pool's threads, `accept` in order.
+        let threads = std::sync::Mutex::new(std::collections::BTreeSet::new());
+        let prepare = |item: SceneItem| {
+            threads.lock().unwrap().insert(format!("{:?}", std::thread::current().id()));
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            match item {
+                SceneItem::Skipped(s) => Staged::Skip(Box::new(crate::ingest_log::SkipEntry {
+                    scene: s.scene,
+                    frame_id: s.frame_id,
+                    kind: crate::ingest_log::SkipKind::Frame,
+                    reason: s.reason.into(),
+                    file: String::new(),
+                    detail: s.detail,
+                })),
+                SceneItem::View(_) => Staged::Counted,
+            }
+        };
+        let mut order = Vec::new();
+        let mut accept = |s: Staged| {
+            if let Staged::Skip(e) = s {
+                order.push(e.frame_id.unwrap_or_default());
+            }
+            ControlFlow::Continue(())
+        };
+        let flow = pool.install(|| {
+            let mut sink = Sink::staged(&prepare, &mut accept);
+            let _ = sink.send(skip(99));
+            sink.send_parallel((0..16).collect(), |i: usize| vec![skip(i)])
+        });
+        let want: Vec<String> =
+            std::iter::once(99).chain(0..16).map(|i| format!("{i:04}")).collect();
+        assert_eq!(flow, ControlFlow::Continue(()));
+        assert_eq!(order, want);
+        assert_eq!(threads.lock().unwrap().len(), 2, "prepare ran on both threads");
+    }
+
+    #[test]
+    fn scratch_pool_lends_and_reuses() {
+        let pool: crate::adapters::common::ScratchPool<Vec<u8>> = Default::default();
+        pool.with(|v| v.extend_from_slice(b"abc"));
+        // The returned buffer is lent again (its contents are the borrower's business).
+        assert_eq!(pool.with(|v| v.len()), 3);
+        let nested = pool.with(|a| pool.with(|b| (a.len(), b.len())));
+        assert_eq!(nested, (3, 0), "a second borrower gets a fresh buffer");
     }
 }

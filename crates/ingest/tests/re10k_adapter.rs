@@ -5,7 +5,7 @@
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use geloc_ingest::adapter::{Registry, SceneItem};
+use geloc_ingest::adapter::{Registry, SceneItem, Sink};
 use geloc_ingest::formats::re10k::read_re10k;
 use geloc_ingest::{AdapterError, Limits};
 
@@ -50,13 +50,17 @@ fn views_and_skips_from_real_cameras() {
     assert_eq!(scenes[0].name, format!("test/{clip}"));
 
     let (mut views, mut skips) = (Vec::new(), Vec::new());
-    ad.read_scene(&scenes[0], &Limits::default(), &mut |item| {
-        match item {
-            SceneItem::View(v) => views.push(v),
-            SceneItem::Skipped(s) => skips.push(s),
-        }
-        ControlFlow::Continue(())
-    })
+    ad.read_scene(
+        &scenes[0],
+        &Limits::default(),
+        &mut Sink::new(&mut |item| {
+            match item {
+                SceneItem::View(v) => views.push(v),
+                SceneItem::Skipped(s) => skips.push(s),
+            }
+            ControlFlow::Continue(())
+        }),
+    )
     .unwrap();
     assert_eq!(views.len(), 4);
     assert_eq!(skips.len(), 12);
@@ -97,16 +101,24 @@ fn sink_can_stop_and_bad_roots_are_incompatible() {
     setup(dir.path());
     let scenes = ad.list_scenes(dir.path(), &Limits::default()).unwrap();
     let mut n = 0;
-    ad.read_scene(&scenes[0], &Limits::default(), &mut |_| {
-        n += 1;
-        ControlFlow::Break(())
-    })
+    ad.read_scene(
+        &scenes[0],
+        &Limits::default(),
+        &mut Sink::new(&mut |_| {
+            n += 1;
+            ControlFlow::Break(())
+        }),
+    )
     .unwrap();
     assert_eq!(n, 1);
     // A corrupt camera file makes the scene fail with an error naming it.
     std::fs::write(dir.path().join(format!("{}.txt", scenes[0].name)), "not a url\n").unwrap();
     let e = ad
-        .read_scene(&scenes[0], &Limits::default(), &mut |_| ControlFlow::Continue(()))
+        .read_scene(
+            &scenes[0],
+            &Limits::default(),
+            &mut Sink::new(&mut |_| ControlFlow::Continue(())),
+        )
         .unwrap_err();
     assert!(e.to_string().contains("0bf152ef84195293.txt"), "{e}");
 }

@@ -6,7 +6,7 @@
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use geloc_ingest::adapter::{Adapter, RawView, SceneItem, SceneRef, Skip};
+use geloc_ingest::adapter::{Adapter, RawView, SceneItem, SceneRef, Sink, Skip};
 use geloc_ingest::adapters::waymo::Waymo;
 use geloc_ingest::formats::tfrecord::{write_record, TfRecordReader};
 use geloc_ingest::formats::waymo_proto::{decode_frame, Frame};
@@ -26,13 +26,17 @@ struct Read {
 
 fn try_read(scene: &SceneRef) -> Result<Read, AdapterError> {
     let (mut views, mut skips) = (Vec::new(), Vec::new());
-    Waymo.read_scene(scene, &Limits::default(), &mut |item| {
-        match item {
-            SceneItem::View(v) => views.push(*v),
-            SceneItem::Skipped(s) => skips.push(s),
-        }
-        ControlFlow::Continue(())
-    })?;
+    Waymo.read_scene(
+        scene,
+        &Limits::default(),
+        &mut Sink::new(&mut |item| {
+            match item {
+                SceneItem::View(v) => views.push(*v),
+                SceneItem::Skipped(s) => skips.push(s),
+            }
+            ControlFlow::Continue(())
+        }),
+    )?;
     Ok(Read { views, skips })
 }
 

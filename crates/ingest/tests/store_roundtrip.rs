@@ -9,7 +9,7 @@ mod store_support;
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use geloc_ingest::adapter::{Adapter, DepthSource, RawView, Registry, SceneItem};
+use geloc_ingest::adapter::{Adapter, DepthSource, RawView, Registry, SceneItem, Sink};
 use geloc_ingest::ingest_log::{IngestLog, SkipKind, INGEST_LOG_NAME};
 use geloc_ingest::run::{dry_run, ingest, IngestError};
 use geloc_ingest::store::{
@@ -24,12 +24,16 @@ fn adapter_views(ad: &dyn Adapter, root: &Path) -> Vec<(String, Vec<RawView>)> {
     let mut out = Vec::new();
     for s in ad.list_scenes(root, &Limits::default()).unwrap() {
         let mut views = Vec::new();
-        let r = ad.read_scene(&s, &Limits::default(), &mut |item| {
-            if let SceneItem::View(v) = item {
-                views.push(*v);
-            }
-            ControlFlow::Continue(())
-        });
+        let r = ad.read_scene(
+            &s,
+            &Limits::default(),
+            &mut Sink::new(&mut |item| {
+                if let SceneItem::View(v) = item {
+                    views.push(*v);
+                }
+                ControlFlow::Continue(())
+            }),
+        );
         if r.is_err() {
             continue;
         }

@@ -135,18 +135,35 @@ pub(crate) fn frame_item(scene: &str, frame: &str, r: Result<RawView, Fault>) ->
 }
 
 /// Sends the frames `(frame id, data)` of `scene`, in the given order, to `sink` as views or
-/// skips (`view` builds a frame's view); stops early when the sink asks to.
-pub(crate) fn send_frames<T>(
+/// skips (`view` builds a frame's view, on the rayon pool: [`Sink::send_parallel`]); stops
+/// early when the sink asks to.
+pub(crate) fn send_frames<T: Send>(
     scene: &str,
     frames: impl IntoIterator<Item = (String, T)>,
     sink: &mut Sink<'_>,
-    mut view: impl FnMut(&str, T) -> Result<RawView, Fault>,
+    view: impl Fn(&str, T) -> Result<RawView, Fault> + Sync,
 ) {
-    for (id, data) in frames {
-        let r = view(&id, data);
-        if sink(frame_item(scene, &id, r)).is_break() {
-            break;
-        }
+    let frames: Vec<(String, T)> = frames.into_iter().collect();
+    let _ = sink.send_parallel(frames, |(id, data)| vec![frame_item(scene, &id, view(&id, data))]);
+}
+
+/// Buffers of type `T` shared by the parallel frames of a scene: [`ScratchPool::with`] lends
+/// one (a fresh `T::default()` when none is free) and takes it back afterwards. The pool's
+/// lock is never held while the buffer is in use. Nothing may depend on a buffer's earlier
+/// contents: which buffer a frame gets depends on timing.
+#[derive(Debug, Default)]
+pub(crate) struct ScratchPool<T> {
+    free: std::sync::Mutex<Vec<T>>,
+}
+
+impl<T: Default> ScratchPool<T> {
+    /// Runs `f` with a buffer of the pool.
+    pub fn with<R>(&self, f: impl FnOnce(&mut T) -> R) -> R {
+        let lock = || self.free.lock().unwrap_or_else(|p| p.into_inner());
+        let mut t = lock().pop().unwrap_or_default();
+        let r = f(&mut t);
+        lock().push(t);
+        r
     }
 }
 

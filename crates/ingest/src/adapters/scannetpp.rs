@@ -112,6 +112,23 @@ impl Adapter for ScannetPp {
         let cam = |m: &Option<Model>, im: &Image| {
             m.as_ref().and_then(|m| m.cameras.get(&im.camera_id)).cloned()
         };
+        // The per-camera plans (undistortion maps) first: the frames then read in parallel.
+        for (_, (dev, _, im)) in &frames {
+            match (dev, dmodel.as_ref(), imodel.as_ref()) {
+                (Device::Dslr, Some(m), _) => {
+                    if let (Some(r), Some(c)) = (dslr.as_mut(), m.cameras.get(&im.camera_id)) {
+                        r.prepare(c);
+                    }
+                }
+                (Device::Iphone, _, Some(m)) => {
+                    if let Some(c) = m.cameras.get(&im.camera_id) {
+                        iphone.prepare(c, limits);
+                    }
+                }
+                _ => {}
+            }
+        }
+        let (iphone, dslr) = (iphone, dslr);
         send_frames(&scene.name, frames, sink, |stem, (dev, name, im)| match dev {
             Device::Iphone => {
                 let c = cam(&imodel, im);
@@ -119,7 +136,7 @@ impl Adapter for ScannetPp {
             }
             Device::Dslr => {
                 let c = cam(&dmodel, im);
-                match dslr.as_mut() {
+                match dslr.as_ref() {
                     Some(r) => r.view(&name, stem, im, c.as_ref(), limits),
                     None => unreachable_dslr(&ddir),
                 }

@@ -44,7 +44,6 @@
 //! not used: they hold integer pixels of the *distorted*, rolling-shutter image, while the
 //! delivered image is the undistorted pinhole one.
 
-use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use geloc_core::convert::waymo::{intrinsics as waymo_intrinsics, world_from_cam, Distortion};
@@ -53,6 +52,7 @@ use geloc_core::{DepthMap, Intrinsics};
 use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
 };
+use crate::adapters::common::ScratchPool;
 use crate::error::{ErrorKind, Format, FormatError};
 use crate::formats::image_size::{image_dimensions, ImageEncoding};
 use crate::formats::tfrecord::TfRecordReader;
@@ -156,29 +156,75 @@ impl Adapter for Waymo {
         }
         let mut context: Option<Context> = None;
         let mut maps = MapCache::default();
-        let mut scratch = Scratch::default();
-        for (index, record) in TfRecordReader::open(&path, limits)?.enumerate() {
-            let record = record?;
-            let frame = decode_frame(&record).map_err(|k| {
-                FormatError::new(
-                    &path,
-                    Format::WaymoProto,
-                    ErrorKind::Invalid(format!("record {index}: Frame: {k}")),
-                )
-            })?;
-            if let Some(c) = &frame.context {
-                if !c.camera_calibrations.is_empty() || context.is_none() {
-                    context = Some(c.clone());
+        let scratch: ScratchPool<Scratch> = ScratchPool::default();
+        let seg = Segment { scene, path: &path, limits };
+        let mut records = TfRecordReader::open(&path, limits)?.enumerate();
+        // A frame decoded but left for the next batch (its cameras would overflow the maps).
+        let mut carry: Option<SegmentFrame> = None;
+        let batch_len = crate::adapter::batch_len();
+        loop {
+            // A batch of frames, decoded in record order (the calibration carried forward),
+            // whose cameras need at most MAX_MAPS undistortion maps.
+            let mut batch: Vec<SegmentFrame> = Vec::new();
+            let mut keys: Vec<MapKey> = Vec::new();
+            while batch.len() < batch_len {
+                let f = match carry.take() {
+                    Some(f) => f,
+                    None => match records.next() {
+                        None => break,
+                        Some((index, record)) => {
+                            let record = record?;
+                            let frame = decode_frame(&record).map_err(|k| {
+                                FormatError::new(
+                                    &path,
+                                    Format::WaymoProto,
+                                    ErrorKind::Invalid(format!("record {index}: Frame: {k}")),
+                                )
+                            })?;
+                            if let Some(c) = &frame.context {
+                                if !c.camera_calibrations.is_empty() || context.is_none() {
+                                    context = Some(c.clone());
+                                }
+                            }
+                            let ctx = context.clone().unwrap_or_default();
+                            SegmentFrame { index, frame, ctx }
+                        }
+                    },
+                };
+                let mut with = keys.clone();
+                for key in map_keys(&f, limits) {
+                    if !with.contains(&key) {
+                        with.push(key);
+                    }
                 }
+                if !batch.is_empty() && with.len() > MAX_MAPS {
+                    carry = Some(f);
+                    break;
+                }
+                keys = with;
+                batch.push(f);
             }
-            let ctx = context.clone().unwrap_or_default();
-            let seg = Segment { scene, path: &path, limits };
-            if read_frame(&seg, index, &frame, &ctx, &mut maps, &mut scratch, sink).is_break() {
+            if batch.is_empty() {
+                break;
+            }
+            maps.build(&keys);
+            let maps = &maps;
+            let flow = sink.send_parallel(batch, |f| {
+                scratch.with(|s| read_frame(&seg, f.index, &f.frame, &f.ctx, maps, s))
+            });
+            if flow.is_break() {
                 break;
             }
         }
         Ok(())
     }
+}
+
+/// A decoded record of a segment and the calibration in force for it.
+struct SegmentFrame {
+    index: usize,
+    frame: Frame,
+    ctx: Context,
 }
 
 /// What every frame of a segment shares.
@@ -210,56 +256,100 @@ struct ViewScratch {
     hidden: HiddenScratch,
 }
 
-/// Most undistortion maps kept per segment (a segment has five cameras with fixed intrinsics).
+/// Most undistortion maps held at once (a segment has five cameras with fixed intrinsics;
+/// a batch of frames whose calibrations change more often is cut short).
 const MAX_MAPS: usize = 8;
 
-/// The undistortion maps of a segment's cameras, built once per camera (keyed by its name,
-/// intrinsics and distortion bit patterns and image size) instead of once per image.
-#[derive(Default)]
-struct MapCache {
-    maps: Vec<([u64; 11], UndistortMap)>,
+/// What an undistortion map is a function of: the camera's name, its intrinsics' and
+/// distortion's bit patterns, and the image size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct MapKey {
+    bits: [u64; 11],
 }
 
-impl MapCache {
-    fn get(
-        &mut self,
-        cam: i32,
-        k: &Intrinsics,
-        dist: &Distortion,
-        w: usize,
-        h: usize,
-    ) -> &UndistortMap {
-        let mut key = [0u64; 11];
+impl MapKey {
+    fn new(cam: i32, k: &Intrinsics, dist: &Distortion, w: usize, h: usize) -> Self {
+        let mut bits = [0u64; 11];
         let vals = [k.fx, k.fy, k.cx, k.cy, dist[0], dist[1], dist[2], dist[3], dist[4]];
-        for (o, v) in key.iter_mut().zip(vals) {
+        for (o, v) in bits.iter_mut().zip(vals) {
             *o = v.to_bits();
         }
-        key[9] = (w as u64) << 32 | h as u64;
-        key[10] = u64::from(cam as u32);
-        let at = match self.maps.iter().position(|(k2, _)| *k2 == key) {
-            Some(i) => i,
-            None => {
-                if self.maps.len() >= MAX_MAPS {
-                    self.maps.remove(0);
-                }
-                self.maps.push((key, undistort_map(k, dist, w, h)));
-                self.maps.len() - 1
-            }
-        };
-        &self.maps[at].1
+        bits[9] = (w as u64) << 32 | h as u64;
+        bits[10] = u64::from(cam as u32);
+        MapKey { bits }
+    }
+
+    fn intrinsics(&self) -> (Intrinsics, Distortion, usize, usize) {
+        let f = |i: usize| f64::from_bits(self.bits[i]);
+        let k = Intrinsics { fx: f(0), fy: f(1), cx: f(2), cy: f(3) };
+        let (w, h) = ((self.bits[9] >> 32) as usize, (self.bits[9] & 0xffff_ffff) as usize);
+        (k, [f(4), f(5), f(6), f(7), f(8)], w, h)
     }
 }
 
-/// Emits the views (or skips) of one frame, cameras in name order.
+/// The undistortion maps of a segment's cameras, built once per camera instead of once per
+/// image: before each batch of frames, [`MapCache::build`] makes the batch's maps (in
+/// parallel) and drops the others; the frames then only look them up.
+#[derive(Default)]
+struct MapCache {
+    maps: Vec<(MapKey, UndistortMap)>,
+}
+
+impl MapCache {
+    /// Exactly the maps of `keys` (those already held are kept).
+    fn build(&mut self, keys: &[MapKey]) {
+        use rayon::prelude::*;
+        self.maps.retain(|(k, _)| keys.contains(k));
+        let missing: Vec<MapKey> =
+            keys.iter().filter(|k| !self.maps.iter().any(|(h, _)| h == *k)).copied().collect();
+        let built: Vec<(MapKey, UndistortMap)> = missing
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|key| {
+                let (k, dist, w, h) = key.intrinsics();
+                (key, undistort_map(&k, &dist, w, h))
+            })
+            .collect();
+        self.maps.extend(built);
+    }
+
+    fn get(&self, key: &MapKey) -> Option<&UndistortMap> {
+        self.maps.iter().find(|(k, _)| k == key).map(|(_, m)| m)
+    }
+}
+
+/// The map keys the distorted images of `f` need (images whose calibration or JPEG header
+/// is unusable need none: [`camera_view`] reports them).
+fn map_keys(f: &SegmentFrame, limits: &Limits) -> Vec<MapKey> {
+    let max_pixels = limits.max_array_bytes / 3;
+    f.frame
+        .images
+        .iter()
+        .filter_map(|img| {
+            let cam = img.name.unwrap_or(0);
+            let cal = f.ctx.camera_calibrations.iter().find(|c| c.name == Some(cam))?;
+            let (k, dist) = waymo_intrinsics(&cal.intrinsic).ok()?;
+            if !is_distorted(&dist) || !dist.iter().all(|d| d.is_finite()) {
+                return None;
+            }
+            let (_, w, h) = image_dimensions(img.image.as_deref()?).ok()?;
+            if w == 0 || h == 0 || u64::from(w) * u64::from(h) > max_pixels {
+                return None;
+            }
+            Some(MapKey::new(cam, &k, &dist, w as usize, h as usize))
+        })
+        .collect()
+}
+
+/// The views (or skips) of one frame, cameras in name order.
 fn read_frame(
     seg: &Segment<'_>,
     index: usize,
     frame: &Frame,
     ctx: &Context,
-    maps: &mut MapCache,
+    maps: &MapCache,
     scratch: &mut Scratch,
-    sink: &mut Sink<'_>,
-) -> ControlFlow<()> {
+) -> Vec<SceneItem> {
     let Scratch { lidar: points, views } = scratch;
     let lidar = frame_points_into(points, frame, &ctx.laser_calibrations, seg.limits)
         .map(|()| &*points)
@@ -267,22 +357,23 @@ fn read_frame(
     let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar, limits: seg.limits };
     let mut images: Vec<&CameraImage> = frame.images.iter().collect();
     images.sort_by_key(|i| i.name.unwrap_or(0));
-    for img in images {
-        let cam = img.name.unwrap_or(0);
-        let frame_id = format!("{index:05}_{cam}");
-        let item = match camera_view(&fc, &frame_id, img, ctx, maps, views) {
-            Ok(v) => SceneItem::View(Box::new(v)),
-            Err((reason, detail)) => SceneItem::Skipped(Skip {
-                scene: fc.scene.name.clone(),
-                frame_id: Some(frame_id),
-                path: fc.path.to_path_buf(),
-                reason,
-                detail: format!("record {index}: {detail}"),
-            }),
-        };
-        sink(item)?;
-    }
-    ControlFlow::Continue(())
+    images
+        .into_iter()
+        .map(|img| {
+            let cam = img.name.unwrap_or(0);
+            let frame_id = format!("{index:05}_{cam}");
+            match camera_view(&fc, &frame_id, img, ctx, maps, views) {
+                Ok(v) => SceneItem::View(Box::new(v)),
+                Err((reason, detail)) => SceneItem::Skipped(Skip {
+                    scene: fc.scene.name.clone(),
+                    frame_id: Some(frame_id),
+                    path: fc.path.to_path_buf(),
+                    reason,
+                    detail: format!("record {index}: {detail}"),
+                }),
+            }
+        })
+        .collect()
 }
 
 /// The size of a JPEG stored untouched, from its header: it must be a JPEG of at most
@@ -313,7 +404,7 @@ fn camera_view(
     frame_id: &str,
     img: &CameraImage,
     ctx: &Context,
-    maps: &mut MapCache,
+    maps: &MapCache,
     scratch: &mut ViewScratch,
 ) -> Result<RawView, Fault> {
     let cam = img.name.unwrap_or(0);
@@ -362,7 +453,10 @@ fn camera_view(
     }
     let rgb_bytes = match &rgb {
         Some(rgb) => {
-            let map = maps.get(cam, &k, &dist, w as usize, h as usize);
+            let key = MapKey::new(cam, &k, &dist, w as usize, h as usize);
+            let map = maps
+                .get(&key)
+                .ok_or(("bad_image", format!("camera {cam}: JPEG size differs from its header")))?;
             let und = undistort_with(rgb, map)
                 .ok_or(("bad_image", format!("camera {cam}: decoded size differs")))?;
             encode_jpeg(&und, UNDISTORTED_JPEG_QUALITY)

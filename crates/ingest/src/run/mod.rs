@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::adapter::{Adapter, AdapterError, SceneItem, SceneRef};
+use crate::adapter::{Adapter, AdapterError, SceneItem, SceneRef, Sink, Staged};
 use crate::ingest_log::{IngestLog, SkipEntry, SkipKind, INGEST_LOG_NAME};
 use crate::limits::Limits;
 use crate::manifest::{DatasetManifest, LoadedManifest, ManifestError};
@@ -301,26 +301,32 @@ fn read_one(
         detail,
     };
     let strict = opts.strict;
+    // The per-item stage, run in parallel inside the adapter's `send_parallel`.
+    let prepare = |item: SceneItem| -> Staged {
+        match item {
+            SceneItem::Skipped(s) => Staged::Skip(Box::new(SkipEntry::from_skip(&s, root))),
+            SceneItem::View(v) if v.scene != scene.name || v.dataset != adapter.name() => {
+                let d = format!("view of {}/{} delivered for this scene", v.dataset, v.scene);
+                Staged::Skip(Box::new(frame_skip(&v.frame_id, "wrong_scene", &v.source, d)))
+            }
+            SceneItem::View(v) if !encode => {
+                drop(v);
+                Staged::Counted
+            }
+            SceneItem::View(v) => match encode_view_owned(v, root, plan.store.rgb, &plan.params) {
+                Ok(e) => Staged::View(Box::new(e)),
+                Err((e, v)) => {
+                    Staged::Skip(Box::new(frame_skip(&v.frame_id, e.reason, &v.source, e.detail)))
+                }
+            },
+        }
+    };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let mut sink = |item: SceneItem| {
+        let mut accept = |item: Staged| {
             match item {
-                SceneItem::Skipped(s) => skips.push(SkipEntry::from_skip(&s, root)),
-                SceneItem::View(v) if v.scene != scene.name || v.dataset != adapter.name() => {
-                    let d = format!("view of {}/{} delivered for this scene", v.dataset, v.scene);
-                    skips.push(frame_skip(&v.frame_id, "wrong_scene", &v.source, d));
-                }
-                SceneItem::View(v) if !encode => {
-                    counted += 1;
-                    drop(v);
-                }
-                SceneItem::View(v) => {
-                    match encode_view_owned(v, root, plan.store.rgb, &plan.params) {
-                        Ok(e) => views.push(e),
-                        Err((e, v)) => {
-                            skips.push(frame_skip(&v.frame_id, e.reason, &v.source, e.detail))
-                        }
-                    }
-                }
+                Staged::Skip(s) => skips.push(*s),
+                Staged::Counted => counted += 1,
+                Staged::View(e) => views.push(*e),
             }
             if strict && !skips.is_empty() {
                 ControlFlow::Break(())
@@ -328,6 +334,7 @@ fn read_one(
                 ControlFlow::Continue(())
             }
         };
+        let mut sink = Sink::staged(&prepare, &mut accept);
         adapter.read_scene(scene, &opts.limits, &mut sink)
     }));
     let scene_error = match result {

@@ -1,10 +1,15 @@
 //! An ordered, bounded parallel map: items are computed on a rayon pool, at most `window`
 //! of them exist at once (claimed but not yet consumed), and they are consumed on the
 //! calling thread strictly in index order, so the output does not depend on the thread
-//! count or on timing.
+//! count or on timing. A worker that may not claim (the window is full) runs other jobs of
+//! the pool meanwhile (the items' own parallel parts), so no core idles while the oldest
+//! item is still being computed.
 
 use std::collections::BTreeMap;
 use std::sync::{Condvar, Mutex, MutexGuard};
+
+/// How long a worker with nothing to claim sleeps before looking for pool work again.
+const IDLE_POLL: std::time::Duration = std::time::Duration::from_millis(2);
 
 struct Gate {
     claimed: usize,
@@ -48,7 +53,16 @@ where
                         if g.claimed < g.consumed + window {
                             break;
                         }
-                        g = cv.wait(g).unwrap_or_else(|p| p.into_inner());
+                        // The window is full: help with the pool's other work (the frames
+                        // of the scenes in flight) before sleeping until an item is consumed.
+                        drop(g);
+                        if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                            let g2 = lock(gate);
+                            if !g2.stop && g2.claimed < n && g2.claimed >= g2.consumed + window {
+                                let _ = cv.wait_timeout(g2, IDLE_POLL);
+                            }
+                        }
+                        g = lock(gate);
                     }
                     g.claimed += 1;
                     g.claimed - 1

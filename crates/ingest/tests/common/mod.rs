@@ -7,7 +7,7 @@
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
-use geloc_ingest::adapter::{Adapter, RawView, SceneItem, SceneRef, Skip};
+use geloc_ingest::adapter::{Adapter, RawView, SceneItem, SceneRef, Sink, Skip};
 use geloc_ingest::{AdapterError, Limits};
 use nalgebra::{Matrix4, Point3};
 
@@ -20,13 +20,17 @@ pub struct Read {
 /// Reads one scene fully, returning the error if the scene fails.
 pub fn try_read_scene(adapter: &dyn Adapter, scene: &SceneRef) -> Result<Read, AdapterError> {
     let (mut views, mut skips) = (Vec::new(), Vec::new());
-    adapter.read_scene(scene, &Limits::default(), &mut |item| {
-        match item {
-            SceneItem::View(v) => views.push(*v),
-            SceneItem::Skipped(s) => skips.push(s),
-        }
-        ControlFlow::Continue(())
-    })?;
+    adapter.read_scene(
+        scene,
+        &Limits::default(),
+        &mut Sink::new(&mut |item| {
+            match item {
+                SceneItem::View(v) => views.push(*v),
+                SceneItem::Skipped(s) => skips.push(s),
+            }
+            ControlFlow::Continue(())
+        }),
+    )?;
     Ok(Read { views, skips })
 }
 

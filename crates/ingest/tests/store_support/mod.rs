@@ -154,7 +154,7 @@ impl Adapter for Fake {
             } else {
                 SceneItem::View(Box::new(self.view(&scene.root, &s.name, f)))
             };
-            if sink(item) == ControlFlow::Break(()) {
+            if sink.send(item) == ControlFlow::Break(()) {
                 break;
             }
         }

@@ -24,7 +24,7 @@ use geloc_core::{DepthMap, Intrinsics};
 
 use super::NAME;
 use crate::adapter::{DepthSource, RawView, RgbImage, SceneRef};
-use crate::adapters::common::{load_rgb, read_mask_png, Fault};
+use crate::adapters::common::{load_rgb, read_mask_png, Fault, ScratchPool};
 use crate::error::ErrorKind;
 use crate::formats::colmap::{Camera, CameraModel, Image};
 use crate::formats::image_size::ImageEncoding;
@@ -56,7 +56,7 @@ pub(crate) struct DslrReader<'a> {
     pub mesh_file: PathBuf,
     pub plans: BTreeMap<u32, Result<CameraPlan, Fault>>,
     /// The rasteriser's buffers, reused from view to view.
-    raster: RasterScratch,
+    raster: ScratchPool<RasterScratch>,
 }
 
 impl<'a> DslrReader<'a> {
@@ -83,13 +83,14 @@ impl<'a> DslrReader<'a> {
             mesh,
             mesh_file: mp,
             plans: BTreeMap::new(),
-            raster: RasterScratch::default(),
+            raster: ScratchPool::default(),
         }
     }
 
-    fn plan(&mut self, cam: &Camera) -> Result<&CameraPlan, Fault> {
+    /// Builds the plan of `cam` unless it exists (before the frames are read in parallel).
+    pub fn prepare(&mut self, cam: &Camera) {
         let cams_file = self.mdir.join("cameras.*");
-        let entry = self.plans.entry(cam.id).or_insert_with(|| {
+        self.plans.entry(cam.id).or_insert_with(|| {
             let (w, h) = (cam.width as usize, cam.height as usize);
             match (cam.model, cam.params.as_slice()) {
                 (CameraModel::OpenCvFisheye, [fx, fy, cx, cy, k1, k2, k3, k4]) => {
@@ -116,12 +117,24 @@ impl<'a> DslrReader<'a> {
                 )),
             }
         });
-        entry.as_ref().map_err(|f| Fault::new(&f.path, f.reason, &f.detail))
+    }
+
+    /// The plan of `cam`, built by [`DslrReader::prepare`].
+    fn plan(&self, cam: &Camera) -> Result<&CameraPlan, Fault> {
+        match self.plans.get(&cam.id) {
+            Some(Ok(p)) => Ok(p),
+            Some(Err(f)) => Err(Fault::new(&f.path, f.reason, &f.detail)),
+            None => Err(Fault::new(
+                &self.mdir.join("cameras.*"),
+                "invalid_intrinsics",
+                format!("no plan for camera {}", cam.id),
+            )),
+        }
     }
 
     /// The view of DSLR image `im` (file `name`, id `stem`).
     pub fn view(
-        &mut self,
+        &self,
         name: &str,
         stem: &str,
         im: &Image,
@@ -158,8 +171,8 @@ impl<'a> DslrReader<'a> {
         limits
             .array_bytes(&[u64::from(w), u64::from(h)], 16)
             .map_err(|e| Fault::new(&img_path, "bad_image", e))?;
-        let k = self.plan(cam)?.0;
-        let map = self.plans.get(&cam.id).and_then(|r| r.as_ref().ok()).and_then(|p| p.1.as_ref());
+        let (k, map) = self.plan(cam)?;
+        let (k, map) = (*k, map.as_ref());
         let (rgb, mask_u) = match map {
             Some(map) => {
                 let pixels = decode_rgb(&src, w, h, limits)
@@ -181,7 +194,9 @@ impl<'a> DslrReader<'a> {
             znear: ZNEAR,
             zfar: ZFAR,
         };
-        let mut z = render_depth_with(&mesh.vertices, &mesh.faces, &rc, &mut self.raster)
+        let mut z = self
+            .raster
+            .with(|scratch| render_depth_with(&mesh.vertices, &mesh.faces, &rc, scratch))
             .map_err(|e| Fault::new(&self.mesh_file, "bad_mesh", e))?;
         // A select, not a conditional store: vectorised.
         for (d, &m) in z.iter_mut().zip(&mask_u) {

@@ -149,14 +149,13 @@ impl<'a> IphoneReader<'a> {
 
     /// The plan of `cam` (built once per distinct camera; an identical camera's plan is the
     /// same pure function of its model, size and parameters).
-    fn plan(&mut self, cam: &Camera, cams_file: &Path, limits: &Limits) -> Result<usize, Fault> {
-        let copy = |r: &Result<usize, Fault>| match r {
-            Ok(i) => Ok(*i),
-            Err(f) => Err(Fault::new(&f.path, f.reason, &f.detail)),
-        };
-        if let Some(r) = self.plans.get(&cam.id) {
-            return copy(r);
+    /// Builds the plan of `cam` unless it exists (before the frames are read in parallel).
+    pub fn prepare(&mut self, cam: &Camera, limits: &Limits) {
+        if self.plans.contains_key(&cam.id) {
+            return;
         }
+        let cams_file = self.idir.join("colmap").join("cameras.*");
+        let cams_file = cams_file.as_path();
         let key = camera_key(cam);
         let r = match self.built.iter().position(|(k, _)| *k == key) {
             Some(i) => Ok(i),
@@ -165,14 +164,25 @@ impl<'a> IphoneReader<'a> {
                 self.built.len() - 1
             }),
         };
-        let out = copy(&r);
         self.plans.insert(cam.id, r);
-        out
+    }
+
+    /// The index in `built` of `cam`'s plan, built by [`IphoneReader::prepare`].
+    fn plan(&self, cam: &Camera, cams_file: &Path) -> Result<usize, Fault> {
+        match self.plans.get(&cam.id) {
+            Some(Ok(i)) => Ok(*i),
+            Some(Err(f)) => Err(Fault::new(&f.path, f.reason, &f.detail)),
+            None => Err(Fault::new(
+                cams_file,
+                "invalid_intrinsics",
+                format!("no plan for camera {}", cam.id),
+            )),
+        }
     }
 
     /// The view of iPhone image `im` (file `name`, id `stem`).
     pub fn view(
-        &mut self,
+        &self,
         name: &str,
         stem: &str,
         im: &Image,
@@ -194,7 +204,7 @@ impl<'a> IphoneReader<'a> {
                 format!("camera is {}x{}, image is {w}x{h}", cam.width, cam.height),
             ));
         }
-        let plan = self.plan(cam, &cams_file, limits)?;
+        let plan = self.plan(cam, &cams_file)?;
         let Some((_, (k, map))) = self.built.get(plan) else {
             return Err(Fault::new(&cams_file, "invalid_intrinsics", "camera plan missing"));
         };
