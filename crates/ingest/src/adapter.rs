@@ -139,8 +139,8 @@ enum SinkInner<'a> {
 pub(crate) enum Staged {
     /// An encoded view.
     View(Box<crate::store::EncodedView>),
-    /// A view counted and dropped (dry runs).
-    Counted,
+    /// A view counted and dropped (dry runs), by frame id.
+    Counted(String),
     /// A skipped frame (by the adapter or by the stage).
     Skip(Box<crate::ingest_log::SkipEntry>),
 }
@@ -286,7 +286,9 @@ pub trait Adapter: Send + Sync {
     fn has_depth(&self) -> bool;
     /// Scenes under `root`, sorted by name; `Incompatible` if `root` is not this layout.
     fn list_scenes(&self, root: &Path, limits: &Limits) -> Result<Vec<SceneRef>, AdapterError>;
-    /// Streams the views of one scene, in frame-id order, to `sink`.
+    /// Streams the views of one scene to `sink`, in frame-id (byte) order: the run skips a
+    /// view whose id is not above the previous one (`duplicate_frame_id`,
+    /// `frame_out_of_order`). An `Err` after some views ends the scene; those views stay.
     fn read_scene(
         &self,
         scene: &SceneRef,
@@ -514,7 +516,7 @@ mod tests {
                     file: String::new(),
                     detail: s.detail,
                 })),
-                SceneItem::View(_) => Staged::Counted,
+                SceneItem::View(v) => Staged::Counted(v.frame_id.clone()),
             }
         };
         let mut order = Vec::new();

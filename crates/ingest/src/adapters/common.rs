@@ -134,17 +134,30 @@ pub(crate) fn frame_item(scene: &str, frame: &str, r: Result<RawView, Fault>) ->
     }
 }
 
-/// Sends the frames `(frame id, data)` of `scene`, in the given order, to `sink` as views or
-/// skips (`view` builds a frame's view, on the rayon pool: [`Sink::send_parallel`]); stops
-/// early when the sink asks to.
+/// Sends the frames `(frame id, data)` of `scene`, in frame-id (byte) order, to `sink` as
+/// views or skips (`view` builds a frame's view, on the rayon pool: [`Sink::send_parallel`]);
+/// stops early when the sink asks to.
 pub(crate) fn send_frames<T: Send>(
     scene: &str,
     frames: impl IntoIterator<Item = (String, T)>,
     sink: &mut Sink<'_>,
     view: impl Fn(&str, T) -> Result<RawView, Fault> + Sync,
 ) {
-    let frames: Vec<(String, T)> = frames.into_iter().collect();
-    let _ = sink.send_parallel(frames, |(id, data)| vec![frame_item(scene, &id, view(&id, data))]);
+    let mut frames: Vec<(String, T)> = frames.into_iter().collect();
+    // Store order: frame ids in byte order (stable: of equal ids, the first is kept).
+    frames.sort_by(|a, b| a.0.cmp(&b.0));
+    let _ = sink.send_parallel(frames, |(id, data)| {
+        let r = guarded(|| view(&id, data));
+        vec![frame_item(scene, &id, r)]
+    });
+}
+
+/// Runs one frame's `view`; a panic becomes this frame's `frame_adapter_panic` fault (an
+/// adapter bug, reported and counted, and independent of how frames were batched).
+pub(crate) fn guarded(view: impl FnOnce() -> Result<RawView, Fault>) -> Result<RawView, Fault> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(view)).unwrap_or_else(|_| {
+        Err(Fault::new(Path::new(""), "frame_adapter_panic", "reading this frame panicked"))
+    })
 }
 
 /// Buffers of type `T` shared by the parallel frames of a scene: [`ScratchPool::with`] lends

@@ -162,25 +162,36 @@ impl Adapter for Waymo {
         // A frame decoded but left for the next batch (its cameras would overflow the maps).
         let mut carry: Option<SegmentFrame> = None;
         let batch_len = crate::adapter::batch_len();
+        let mut failed: Option<AdapterError> = None;
         loop {
             // A batch of frames, decoded in record order (the calibration carried forward),
             // whose cameras need at most MAX_MAPS undistortion maps.
             let mut batch: Vec<SegmentFrame> = Vec::new();
             let mut keys: Vec<MapKey> = Vec::new();
-            while batch.len() < batch_len {
+            while batch.len() < batch_len && failed.is_none() {
                 let f = match carry.take() {
                     Some(f) => f,
                     None => match records.next() {
                         None => break,
                         Some((index, record)) => {
-                            let record = record?;
-                            let frame = decode_frame(&record).map_err(|k| {
-                                FormatError::new(
-                                    &path,
-                                    Format::WaymoProto,
-                                    ErrorKind::Invalid(format!("record {index}: Frame: {k}")),
-                                )
-                            })?;
+                            let decoded = record.map_err(AdapterError::from).and_then(|r| {
+                                decode_frame(&r).map_err(|k| {
+                                    AdapterError::from(FormatError::new(
+                                        &path,
+                                        Format::WaymoProto,
+                                        ErrorKind::Invalid(format!("record {index}: Frame: {k}")),
+                                    ))
+                                })
+                            });
+                            let frame = match decoded {
+                                Ok(f) => f,
+                                Err(e) => {
+                                    // The frames before the bad record are delivered first,
+                                    // whatever the batch size.
+                                    failed = Some(e);
+                                    break;
+                                }
+                            };
                             if let Some(c) = &frame.context {
                                 if !c.camera_calibrations.is_empty() || context.is_none() {
                                     context = Some(c.clone());
@@ -212,11 +223,11 @@ impl Adapter for Waymo {
             let flow = sink.send_parallel(batch, |f| {
                 scratch.with(|s| read_frame(&seg, f.index, &f.frame, &f.ctx, maps, s))
             });
-            if flow.is_break() {
+            if flow.is_break() || failed.is_some() {
                 break;
             }
         }
-        Ok(())
+        failed.map_or(Ok(()), Err)
     }
 }
 
@@ -351,9 +362,13 @@ fn read_frame(
     scratch: &mut Scratch,
 ) -> Vec<SceneItem> {
     let Scratch { lidar: points, views } = scratch;
-    let lidar = frame_points_into(points, frame, &ctx.laser_calibrations, seg.limits)
-        .map(|()| &*points)
-        .map_err(|e| format!("record {index}: {e}"));
+    // (A panic here or in a camera's view is that frame's or view's skip: an adapter bug,
+    // reported, and independent of how frames were batched.)
+    let points_ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        frame_points_into(points, frame, &ctx.laser_calibrations, seg.limits)
+    }))
+    .unwrap_or_else(|_| Err(ErrorKind::Invalid("converting the range images panicked".into())));
+    let lidar = points_ok.map(|()| &*points).map_err(|e| format!("record {index}: {e}"));
     let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar, limits: seg.limits };
     let mut images: Vec<&CameraImage> = frame.images.iter().collect();
     images.sort_by_key(|i| i.name.unwrap_or(0));
@@ -362,7 +377,11 @@ fn read_frame(
         .map(|img| {
             let cam = img.name.unwrap_or(0);
             let frame_id = format!("{index:05}_{cam}");
-            match camera_view(&fc, &frame_id, img, ctx, maps, views) {
+            let view = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                camera_view(&fc, &frame_id, img, ctx, maps, views)
+            }))
+            .unwrap_or_else(|_| Err(("frame_adapter_panic", "reading this view panicked".into())));
+            match view {
                 Ok(v) => SceneItem::View(Box::new(v)),
                 Err((reason, detail)) => SceneItem::Skipped(Skip {
                     scene: fc.scene.name.clone(),

@@ -1,8 +1,9 @@
 //! The ingest driver: adapter -> view store (`geloc ingest`).
 //!
 //! [`ingest`] lists the scenes (sorted), applies `--scenes` and the manifest's selection,
-//! reads scenes in parallel on a rayon pool with a bounded number in flight, and writes
-//! them in scene order (byte-identical for any thread count) with a progress bar on stderr.
+//! reads scenes in parallel on a rayon pool with a bounded number in flight (their frames in
+//! parallel too), and writes them in scene order (byte-identical for any thread count) with
+//! a progress bar on stderr; the oldest scene's views are written while it is being read.
 //! Every skipped frame or scene goes to the ingest log. After a crash, rerunning the same
 //! command resumes: completed shards are kept (the shard set's resume rules), finished
 //! scenes come from the journal ([`journal`]), and only the rest is read again; the result
@@ -31,6 +32,7 @@ mod pipeline;
 mod resume;
 
 use journal::{Journal, JournalScene, JOURNAL_NAME};
+use pipeline::Event;
 
 /// Options of one ingest run.
 #[derive(Debug, Clone)]
@@ -274,24 +276,34 @@ fn plan(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<Plan, IngestError
     Ok(Plan { listed: n_listed, selected, missing, manifest, store, params, config, config_xxh3 })
 }
 
-/// One scene read (and, unless dry, encoded).
+/// One scene read (and, unless dry, encoded): what is left once its views have been
+/// streamed.
 struct SceneResult {
-    views: Vec<EncodedView>,
+    /// Views delivered (encoded and emitted, or counted in a dry run).
     counted: u64,
     skips: Vec<SkipEntry>,
 }
 
+/// Encoded views emitted per part while a scene is read ([`pipeline::ordered_streaming`]).
+const PART_VIEWS: usize = 8;
+
+/// Reads one scene; its encoded views go to `emit` in parts of [`PART_VIEWS`], in frame-id
+/// order. A view whose frame id is not above the previous one is skipped
+/// (`duplicate_frame_id`, or `frame_out_of_order`, which no built-in adapter delivers). A
+/// scene error ends the scene: the views emitted before it stay, nothing after it is read.
 fn read_one(
     adapter: &dyn Adapter,
     scene: &SceneRef,
     opts: &IngestOptions,
     plan: &Plan,
     encode: bool,
+    emit: &mut dyn FnMut(Vec<EncodedView>),
 ) -> SceneResult {
     let root = opts.root.as_path();
-    let mut views: Vec<EncodedView> = Vec::new();
+    let mut part: Vec<EncodedView> = Vec::new();
     let mut counted = 0u64;
     let mut skips: Vec<SkipEntry> = Vec::new();
+    let mut last: Option<String> = None;
     let frame_skip = |frame: &str, reason: &str, file: &Path, detail: String| SkipEntry {
         scene: scene.name.clone(),
         frame_id: Some(frame.to_owned()),
@@ -301,9 +313,14 @@ fn read_one(
         detail,
     };
     let strict = opts.strict;
-    // The per-item stage, run in parallel inside the adapter's `send_parallel`.
+    // The per-item stage, run in parallel inside the adapter's `send_parallel`; a panic
+    // there is this frame's skip, so what a scene delivers never depends on batching.
     let prepare = |item: SceneItem| -> Staged {
-        match item {
+        let id = match &item {
+            SceneItem::View(v) => (v.frame_id.clone(), v.source.clone()),
+            SceneItem::Skipped(s) => (s.frame_id.clone().unwrap_or_default(), s.path.clone()),
+        };
+        let staged = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match item {
             SceneItem::Skipped(s) => Staged::Skip(Box::new(SkipEntry::from_skip(&s, root))),
             SceneItem::View(v) if v.scene != scene.name || v.dataset != adapter.name() => {
                 let d = format!("view of {}/{} delivered for this scene", v.dataset, v.scene);
@@ -311,7 +328,7 @@ fn read_one(
             }
             SceneItem::View(v) if !encode => {
                 drop(v);
-                Staged::Counted
+                Staged::Counted(id.0.clone())
             }
             SceneItem::View(v) => match encode_view_owned(v, root, plan.store.rgb, &plan.params) {
                 Ok(e) => Staged::View(Box::new(e)),
@@ -319,14 +336,50 @@ fn read_one(
                     Staged::Skip(Box::new(frame_skip(&v.frame_id, e.reason, &v.source, e.detail)))
                 }
             },
-        }
+        }));
+        staged.unwrap_or_else(|_| {
+            let d = "encoding this view panicked".to_owned();
+            Staged::Skip(Box::new(frame_skip(&id.0, "frame_encode_panic", &id.1, d)))
+        })
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         let mut accept = |item: Staged| {
-            match item {
-                Staged::Skip(s) => skips.push(*s),
-                Staged::Counted => counted += 1,
-                Staged::View(e) => views.push(*e),
+            let frame = match &item {
+                Staged::Skip(_) => None,
+                Staged::Counted(f) => Some(f.clone()),
+                Staged::View(e) => Some(e.frame_id.clone()),
+            };
+            let order = match (&frame, &last) {
+                (Some(f), Some(l)) if f == l => Some(("duplicate_frame_id", "a second view")),
+                (Some(f), Some(l)) if f < l => Some(("frame_out_of_order", "a view")),
+                _ => None,
+            };
+            match (item, order) {
+                (Staged::Skip(s), _) => skips.push(*s),
+                (_, Some((reason, what))) => {
+                    let f = frame.unwrap_or_default();
+                    let d = format!("{what} with this frame id after {:?}", last.as_deref());
+                    skips.push(SkipEntry {
+                        scene: scene.name.clone(),
+                        frame_id: Some(f),
+                        kind: SkipKind::Frame,
+                        reason: reason.into(),
+                        file: String::new(),
+                        detail: d,
+                    });
+                }
+                (Staged::Counted(_), None) => {
+                    counted += 1;
+                    last = frame;
+                }
+                (Staged::View(e), None) => {
+                    counted += 1;
+                    last = frame;
+                    part.push(*e);
+                    if part.len() >= PART_VIEWS {
+                        emit(std::mem::take(&mut part));
+                    }
+                }
             }
             if strict && !skips.is_empty() {
                 ControlFlow::Break(())
@@ -337,6 +390,9 @@ fn read_one(
         let mut sink = Sink::staged(&prepare, &mut accept);
         adapter.read_scene(scene, &opts.limits, &mut sink)
     }));
+    if !part.is_empty() {
+        emit(part);
+    }
     let scene_error = match result {
         Ok(Ok(())) => None,
         Ok(Err(e)) => Some(SkipEntry::from_scene_error(&scene.name, &e, root)),
@@ -349,33 +405,9 @@ fn read_one(
             detail: "the adapter panicked while reading this scene".into(),
         }),
     };
-    if let Some(e) = scene_error {
-        views.clear();
-        counted = 0;
-        skips.push(e);
-    }
-    // Store order within a scene: frame ids in byte order; duplicates are skipped.
-    views.sort_by(|a, b| a.frame_id.cmp(&b.frame_id));
-    let mut kept: Vec<EncodedView> = Vec::with_capacity(views.len());
-    for v in views {
-        if kept.last().is_some_and(|k| k.frame_id == v.frame_id) {
-            skips.push(SkipEntry {
-                scene: scene.name.clone(),
-                frame_id: Some(v.frame_id.clone()),
-                kind: SkipKind::Frame,
-                reason: "duplicate_frame_id".into(),
-                file: String::new(),
-                detail: "a second view with this frame id".into(),
-            });
-        } else {
-            kept.push(v);
-        }
-    }
+    skips.extend(scene_error);
     skips.sort();
-    if encode {
-        counted = kept.len() as u64;
-    }
-    SceneResult { views: kept, counted, skips }
+    SceneResult { counted, skips }
 }
 
 fn pool(opts: &IngestOptions) -> Result<(rayon::ThreadPool, usize), IngestError> {
@@ -408,8 +440,9 @@ pub fn dry_run(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<DryRunRepo
     let (pool, window) = pool(opts)?;
     let bar = progress_bar(opts.progress, plan.selected.len() as u64);
     let mut scenes = Vec::with_capacity(plan.selected.len());
-    let work =
-        |i: usize| plan.selected.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, false));
+    let work = |i: usize| {
+        plan.selected.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, false, &mut |_| {}))
+    };
     let mut consume = |i: usize, r: Option<SceneResult>| -> Result<bool, IngestError> {
         if let (Some(r), Some((s, split))) = (r, plan.selected.get(i)) {
             scenes.push(DryScene {
@@ -477,37 +510,52 @@ pub fn ingest(adapter: &dyn Adapter, opts: &IngestOptions) -> Result<IngestRepor
     bar.set_position(start as u64);
     let mut drop_first = done.partial_views;
     let mut stopped: Option<SkipEntry> = None;
-    let work = |i: usize| todo.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, true));
-    let mut consume = |i: usize, r: Option<SceneResult>| -> Result<bool, IngestError> {
+    let work = |i: usize, emit: &mut dyn FnMut(Vec<EncodedView>)| {
+        todo.get(i).map(|(s, _)| read_one(adapter, s, opts, &plan, true, emit))
+    };
+    // The head scene's views are written as they arrive; `drop_first` of them (the first
+    // scene of a resumed run) are already stored.
+    let mut consume = |i: usize, e: Event<Vec<EncodedView>, Option<SceneResult>>| {
+        let r = match e {
+            Event::Part(views) => {
+                for v in &views {
+                    if drop_first > 0 {
+                        drop_first -= 1;
+                        if drop_first == 0 {
+                            resume::check_last_kept(out, v, rp.last.as_ref())?;
+                        }
+                        continue;
+                    }
+                    // A finished shard must not hold records of scenes the durable journal
+                    // lacks (journal.rs: group commit).
+                    if writer.will_finish_shard(v) {
+                        journal.sync()?;
+                    }
+                    writer.push(v)?;
+                }
+                return Ok(true);
+            }
+            Event::End(r) => r,
+        };
         let (Some(r), Some((scene, split))) = (r, todo.get(i)) else { return Ok(true) };
+        if drop_first > 0 {
+            return Err(resume::fewer_views(out, drop_first, r.counted));
+        }
         if opts.strict {
             if let Some(first) = r.skips.first() {
                 stopped = Some(first.clone());
                 return Ok(false);
             }
         }
-        let mut views = r.views.as_slice();
-        if drop_first > 0 {
-            views = resume::drop_kept(out, views, drop_first, rp.last.as_ref())?;
-            drop_first = 0;
-        }
-        for v in views {
-            // A finished shard must not hold records of scenes the durable journal lacks
-            // (journal.rs: group commit).
-            if writer.will_finish_shard(v) {
-                journal.sync()?;
-            }
-            writer.push(v)?;
-        }
-        let n = r.views.len() as u64;
+        let n = r.counted;
         let entry = JournalScene { scene: scene.name.clone(), views: n, skips: r.skips };
         journal.append(&entry)?;
         log.add_scene(dataset, &entry.scene, split.clone(), n, &entry.skips);
         bar.inc(1);
         bar.set_message(format!("{} views", writer.len()));
-        Ok(true)
+        Ok::<bool, IngestError>(true)
     };
-    pipeline::ordered_parallel(&pool, todo.len(), window, &work, &mut consume)?;
+    pipeline::ordered_streaming(&pool, todo.len(), window, &work, &mut consume)?;
     bar.finish_and_clear();
     log.sort();
     let log_path = out.join(INGEST_LOG_NAME);

@@ -1,7 +1,8 @@
 //! An ordered, bounded parallel map: items are computed on a rayon pool, at most `window`
 //! of them exist at once (claimed but not yet consumed), and they are consumed on the
 //! calling thread strictly in index order, so the output does not depend on the thread
-//! count or on timing. A worker that may not claim (the window is full) runs other jobs of
+//! count or on timing ([`ordered_parallel`]); [`ordered_streaming`] also hands the oldest
+//! item's parts to the calling thread while that item is still being computed. A worker that may not claim (the window is full) runs other jobs of
 //! the pool meanwhile (the items' own parallel parts), so no core idles while the oldest
 //! item is still being computed.
 
@@ -34,11 +35,47 @@ pub(crate) fn ordered_parallel<R, E>(
 where
     R: Send,
 {
+    let work = |i: usize, _: &mut dyn FnMut(())| work(i);
+    ordered_streaming(pool, n, window, &work, &mut |i, e| match e {
+        Event::Part(()) => Ok(true),
+        Event::End(r) => consume(i, r),
+    })
+}
+
+/// The work of [`ordered_streaming`]: item `i`'s result, its parts handed to the emitter.
+pub(crate) type StreamingWork<'a, P, R> = dyn Fn(usize, &mut dyn FnMut(P)) -> R + Sync + 'a;
+
+/// What the consuming thread of [`ordered_streaming`] receives about an item.
+pub(crate) enum Event<P, R> {
+    /// A part, in emission order.
+    Part(P),
+    /// The result (after every part).
+    End(R),
+}
+
+/// [`ordered_parallel`] whose items also stream parts: `work(i, emit)` may call `emit` with
+/// parts of item `i` before returning its result. The calling thread hands the parts of the
+/// oldest unfinished item (the head) to `consume` as they arrive ([`Event::Part`]), then its
+/// result ([`Event::End`]; `Ok(false)` stops the run); the parts and the result of a later
+/// item wait until it becomes the head. So `consume` sees item `i`'s parts in emission
+/// order, after every event of each earlier item, and never waits for item `i` to finish.
+/// An error of `consume` stops the run and is returned.
+pub(crate) fn ordered_streaming<P, R, E>(
+    pool: &rayon::ThreadPool,
+    n: usize,
+    window: usize,
+    work: &StreamingWork<'_, P, R>,
+    consume: &mut dyn FnMut(usize, Event<P, R>) -> Result<bool, E>,
+) -> Result<(), E>
+where
+    P: Send,
+    R: Send,
+{
     let window = window.max(1);
     let threads = pool.current_num_threads().max(1);
     let gate = Mutex::new(Gate { claimed: 0, consumed: 0, stop: false });
     let cv = Condvar::new();
-    let (tx, rx) = std::sync::mpsc::channel::<(usize, R)>();
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Event<P, R>)>();
     pool.in_place_scope(|s| {
         for _ in 0..threads.min(n) {
             let tx = tx.clone();
@@ -67,37 +104,67 @@ where
                     g.claimed += 1;
                     g.claimed - 1
                 };
-                let r = work(i);
-                if tx.send((i, r)).is_err() {
+                // (A send fails only once the consumer has stopped; the parts are dropped.)
+                let mut emit = |p: P| {
+                    let _ = tx.send((i, Event::Part(p)));
+                };
+                let r = work(i, &mut emit);
+                if tx.send((i, Event::End(r))).is_err() {
                     return;
                 }
             });
         }
         drop(tx);
-        let mut pending: BTreeMap<usize, R> = BTreeMap::new();
+        // Parts and results of items after the head, in arrival (= emission) order.
+        let mut pending: BTreeMap<usize, Vec<Event<P, R>>> = BTreeMap::new();
         let mut next = 0usize;
         let mut result = Ok(());
-        while next < n {
-            if let Some(r) = pending.remove(&next) {
-                let go = consume(next, r);
-                next += 1;
-                lock(&gate).consumed = next;
-                cv.notify_all();
-                match go {
-                    Ok(true) => continue,
-                    Ok(false) => break,
+        // Handles one message of the head; `Ok(true)` when the head is done and the run goes on.
+        let mut handle = |next: usize, m: Event<P, R>| -> Result<Option<bool>, E> {
+            let end = matches!(m, Event::End(_));
+            consume(next, m).map(|go| end.then_some(go))
+        };
+        'run: while next < n {
+            // The head's messages that arrived while it was not the head.
+            let mut finished = None;
+            for m in pending.remove(&next).unwrap_or_default() {
+                match handle(next, m) {
+                    Ok(None) => {}
+                    Ok(Some(go)) => {
+                        finished = Some(go);
+                        break;
+                    }
                     Err(e) => {
                         result = Err(e);
-                        break;
+                        break 'run;
                     }
                 }
             }
-            match rx.recv() {
-                Ok((i, r)) => {
-                    pending.insert(i, r);
+            if finished.is_none() {
+                loop {
+                    match rx.recv() {
+                        Ok((i, m)) if i == next => match handle(next, m) {
+                            Ok(None) => {}
+                            Ok(Some(go)) => {
+                                finished = Some(go);
+                                break;
+                            }
+                            Err(e) => {
+                                result = Err(e);
+                                break 'run;
+                            }
+                        },
+                        Ok((i, m)) => pending.entry(i).or_default().push(m),
+                        // Every worker is gone (only if one panicked; the scope re-raises).
+                        Err(_) => break 'run,
+                    }
                 }
-                // Every worker is gone (only possible if one panicked; the scope re-raises).
-                Err(_) => break,
+            }
+            next += 1;
+            lock(&gate).consumed = next;
+            cv.notify_all();
+            if finished == Some(false) {
+                break;
             }
         }
         lock(&gate).stop = true;
@@ -162,5 +229,73 @@ mod tests {
         assert!(claimed.load(Ordering::SeqCst) <= 8, "workers kept claiming after the stop");
         let mut stop_at_2 = |i: usize, _r: usize| -> Result<bool, String> { Ok(i < 2) };
         ordered_parallel(&pool(2), 10, 2, &work, &mut stop_at_2).unwrap();
+    }
+
+    #[test]
+    fn streams_the_heads_parts_before_it_ends() {
+        use std::sync::atomic::AtomicBool;
+        for threads in [1, 2, 3] {
+            let seen = AtomicBool::new(false);
+            let early = AtomicBool::new(false);
+            let work = |i: usize, emit: &mut dyn FnMut(usize)| {
+                for k in 0..3 {
+                    emit(i * 10 + k);
+                }
+                if i == 0 {
+                    // The consumer gets item 0's parts while item 0 is still running.
+                    let t = std::time::Instant::now();
+                    while !seen.load(Ordering::SeqCst) && t.elapsed().as_secs() < 10 {
+                        std::thread::sleep(std::time::Duration::from_millis(1));
+                    }
+                    early.store(seen.load(Ordering::SeqCst), Ordering::SeqCst);
+                } else {
+                    // Later items finish first, to exercise the buffering of non-head items.
+                    std::thread::sleep(std::time::Duration::from_millis(6 - i as u64));
+                }
+                i
+            };
+            let mut events = Vec::new();
+            let mut consume = |i: usize, e: Event<usize, usize>| -> Result<bool, ()> {
+                match e {
+                    Event::Part(p) => {
+                        seen.store(true, Ordering::SeqCst);
+                        events.push((i, Some(p)));
+                    }
+                    Event::End(r) => {
+                        assert_eq!(r, i);
+                        events.push((i, None));
+                    }
+                }
+                Ok(true)
+            };
+            ordered_streaming(&pool(threads), 6, 3, &work, &mut consume).unwrap();
+            let want: Vec<(usize, Option<usize>)> = (0..6)
+                .flat_map(|i| (0..3).map(move |k| (i, Some(i * 10 + k))).chain([(i, None)]))
+                .collect();
+            assert_eq!(events, want, "{threads} threads");
+            assert!(early.load(Ordering::SeqCst), "{threads} threads: parts waited for the end");
+        }
+    }
+
+    #[test]
+    fn a_part_error_stops_the_stream() {
+        let work = |i: usize, emit: &mut dyn FnMut(usize)| {
+            emit(i);
+            i
+        };
+        let mut ends = 0;
+        let mut consume = |_: usize, e: Event<usize, usize>| -> Result<bool, String> {
+            match e {
+                Event::Part(3) => Err("bad part".into()),
+                Event::Part(_) => Ok(true),
+                Event::End(_) => {
+                    ends += 1;
+                    Ok(true)
+                }
+            }
+        };
+        let e = ordered_streaming(&pool(2), 100, 2, &work, &mut consume).unwrap_err();
+        assert_eq!(e, "bad part");
+        assert_eq!(ends, 3, "items 0-2 ended, nothing after the error");
     }
 }

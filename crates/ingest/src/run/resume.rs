@@ -79,23 +79,26 @@ pub(crate) fn reconcile(
     Ok(Done { scenes, partial_views })
 }
 
-/// Drop the first `n` views of the partially stored scene after checking that the n-th is
-/// the last kept view.
-pub(crate) fn drop_kept<'a>(
+/// Checks that `v`, the `n`-th view of the partially stored scene as read again (the last
+/// one the resumed run drops), is the last view the kept shards hold.
+pub(crate) fn check_last_kept(
     out: &Path,
-    views: &'a [EncodedView],
-    n: u64,
+    v: &EncodedView,
     last: Option<&(String, String)>,
-) -> Result<&'a [EncodedView], IngestError> {
-    let n = usize::try_from(n).unwrap_or(usize::MAX);
-    let Some(v) = n.checked_sub(1).and_then(|i| views.get(i)) else {
-        let d = format!("{n} views of the scene are stored but it now has {}", views.len());
-        return Err(mismatch(out, d));
-    };
+) -> Result<(), IngestError> {
     if last != Some(&(v.scene.clone(), v.frame_id.clone())) {
-        let d =
-            format!("stored view {n} is {last:?}, the input's is ({}, {})", v.scene, v.frame_id);
+        let d = format!(
+            "the last stored view is {last:?}, the input's is ({}, {})",
+            v.scene, v.frame_id
+        );
         return Err(mismatch(out, d));
     }
-    Ok(&views[n..])
+    Ok(())
+}
+
+/// The error of a partially stored scene that now delivers fewer views than are stored
+/// (`missing` of them not delivered, `got` delivered).
+pub(crate) fn fewer_views(out: &Path, missing: u64, got: u64) -> IngestError {
+    let d = format!("{} views of the scene are stored but it now has {got}", missing + got);
+    mismatch(out, d)
 }

@@ -29,11 +29,22 @@ pub struct FakeScene {
     pub skip_frames: Vec<usize>,
     /// The scene fails with `AdapterError::Missing`.
     pub bad: bool,
+    /// The frames in delivery order, when not `0..frames` (may repeat or go backwards).
+    pub order: Option<Vec<usize>>,
+    /// The scene fails with `AdapterError::Missing` after delivering this many frames.
+    pub fail_after: Option<usize>,
 }
 
 impl FakeScene {
     pub fn new(name: &str, frames: usize) -> Self {
-        FakeScene { name: name.into(), frames, skip_frames: vec![], bad: false }
+        FakeScene {
+            name: name.into(),
+            frames,
+            skip_frames: vec![],
+            bad: false,
+            order: None,
+            fail_after: None,
+        }
     }
 }
 
@@ -142,7 +153,14 @@ impl Adapter for Fake {
                 what: "fake camera file",
             });
         }
-        for f in 0..s.frames {
+        let order = s.order.clone().unwrap_or_else(|| (0..s.frames).collect());
+        for (k, &f) in order.iter().enumerate() {
+            if s.fail_after == Some(k) {
+                return Err(AdapterError::Missing {
+                    path: scene.root.join(&s.name).join(format!("{f:04}.png")),
+                    what: "fake frame file",
+                });
+            }
             let item = if s.skip_frames.contains(&f) {
                 SceneItem::Skipped(Skip {
                     scene: s.name.clone(),
