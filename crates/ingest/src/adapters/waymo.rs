@@ -175,7 +175,13 @@ impl Adapter for Waymo {
                         None => break,
                         Some((index, record)) => {
                             let decoded = record.map_err(AdapterError::from).and_then(|r| {
-                                decode_frame(&r).map_err(|k| {
+                                // (A panic while decoding is this record's error, so the
+                                // frames before it are still delivered.)
+                                let d = std::panic::catch_unwind(|| decode_frame(&r))
+                                    .unwrap_or_else(|_| {
+                                        Err(ErrorKind::Invalid("decoding panicked".into()))
+                                    });
+                                d.map_err(|k| {
                                     AdapterError::from(FormatError::new(
                                         &path,
                                         Format::WaymoProto,
