@@ -3,10 +3,12 @@
 //! `waymo` adapter -> views compared with the writer's ground truth; the real sample file;
 //! bad input. Run with `--nocapture` to see the measured maxima.
 
-use std::ops::ControlFlow;
+mod common;
+
+use common::Read;
 use std::path::{Path, PathBuf};
 
-use geloc_ingest::adapter::{Adapter, RawView, SceneItem, SceneRef, Sink, Skip};
+use geloc_ingest::adapter::{Adapter, RawView, SceneRef};
 use geloc_ingest::adapters::waymo::Waymo;
 use geloc_ingest::formats::tfrecord::{write_record, TfRecordReader};
 use geloc_ingest::formats::waymo_proto::{decode_frame, Frame};
@@ -19,25 +21,8 @@ use nalgebra::{Matrix4, Point3, Vector4};
 use prost::Message;
 use serde_json::Value;
 
-struct Read {
-    views: Vec<RawView>,
-    skips: Vec<Skip>,
-}
-
 fn try_read(scene: &SceneRef) -> Result<Read, AdapterError> {
-    let (mut views, mut skips) = (Vec::new(), Vec::new());
-    Waymo.read_scene(
-        scene,
-        &Limits::default(),
-        &mut Sink::new(&mut |item| {
-            match item {
-                SceneItem::View(v) => views.push(*v),
-                SceneItem::Skipped(s) => skips.push(s),
-            }
-            ControlFlow::Continue(())
-        }),
-    )?;
-    Ok(Read { views, skips })
+    common::try_read_scene(&Waymo, scene)
 }
 
 fn spec() -> LayoutSpec {

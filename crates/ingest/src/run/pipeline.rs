@@ -125,45 +125,34 @@ where
             consume(next, m).map(|go| end.then_some(go))
         };
         'run: while next < n {
-            // The head's messages that arrived while it was not the head.
-            let mut finished = None;
-            for m in pending.remove(&next).unwrap_or_default() {
+            // The head's messages that arrived while it was not the head, then the channel.
+            let mut buffered = pending.remove(&next).unwrap_or_default().into_iter();
+            let go = loop {
+                let m = match buffered.next() {
+                    Some(m) => m,
+                    None => match rx.recv() {
+                        Ok((i, m)) if i == next => m,
+                        Ok((i, m)) => {
+                            pending.entry(i).or_default().push(m);
+                            continue;
+                        }
+                        // Every worker is gone (only if one panicked; the scope re-raises).
+                        Err(_) => break 'run,
+                    },
+                };
                 match handle(next, m) {
                     Ok(None) => {}
-                    Ok(Some(go)) => {
-                        finished = Some(go);
-                        break;
-                    }
+                    Ok(Some(go)) => break go,
                     Err(e) => {
                         result = Err(e);
                         break 'run;
                     }
                 }
-            }
-            if finished.is_none() {
-                loop {
-                    match rx.recv() {
-                        Ok((i, m)) if i == next => match handle(next, m) {
-                            Ok(None) => {}
-                            Ok(Some(go)) => {
-                                finished = Some(go);
-                                break;
-                            }
-                            Err(e) => {
-                                result = Err(e);
-                                break 'run;
-                            }
-                        },
-                        Ok((i, m)) => pending.entry(i).or_default().push(m),
-                        // Every worker is gone (only if one panicked; the scope re-raises).
-                        Err(_) => break 'run,
-                    }
-                }
-            }
+            };
             next += 1;
             lock(&gate).consumed = next;
             cv.notify_all();
-            if finished == Some(false) {
+            if !go {
                 break;
             }
         }
