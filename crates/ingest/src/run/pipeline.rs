@@ -2,20 +2,34 @@
 //! of them exist at once (claimed but not yet consumed), and they are consumed on the
 //! calling thread strictly in index order, so the output does not depend on the thread
 //! count or on timing ([`ordered_parallel`]); [`ordered_streaming`] also hands the oldest
-//! item's parts to the calling thread while that item is still being computed. A worker that may not claim (the window is full) runs other jobs of
-//! the pool meanwhile (the items' own parallel parts), so no core idles while the oldest
-//! item is still being computed.
+//! item's parts to the calling thread while that item is still being computed. Workers never
+//! wait for the window: a worker returns when it may not claim, and the calling thread
+//! spawns workers again as items are consumed, so meanwhile the pool's threads run the
+//! items' own parallel parts (and no blocked job can sit on top of the oldest item's join).
 
 use std::collections::BTreeMap;
-use std::sync::{Condvar, Mutex, MutexGuard};
+use std::sync::{Mutex, MutexGuard};
 
-/// How long a worker with nothing to claim sleeps before looking for pool work again.
-const IDLE_POLL: std::time::Duration = std::time::Duration::from_millis(2);
+/// How often the consuming thread, waiting for the head item, checks that a worker is
+/// still alive (a worker only dies by panicking; then the scope re-raises the panic).
+const LIVENESS_POLL: std::time::Duration = std::time::Duration::from_millis(200);
 
 struct Gate {
     claimed: usize,
     consumed: usize,
     stop: bool,
+    /// Worker jobs spawned and not yet returned.
+    active: usize,
+}
+
+/// Counts a worker job as active until it returns or unwinds.
+struct Active<'a>(&'a Mutex<Gate>);
+
+impl Drop for Active<'_> {
+    fn drop(&mut self) {
+        let mut g = lock(self.0);
+        g.active = g.active.saturating_sub(1);
+    }
 }
 
 fn lock(m: &Mutex<Gate>) -> MutexGuard<'_, Gate> {
@@ -73,48 +87,47 @@ where
 {
     let window = window.max(1);
     let threads = pool.current_num_threads().max(1);
-    let gate = Mutex::new(Gate { claimed: 0, consumed: 0, stop: false });
-    let cv = Condvar::new();
+    let gate = Mutex::new(Gate { claimed: 0, consumed: 0, stop: false, active: 0 });
     let (tx, rx) = std::sync::mpsc::channel::<(usize, Event<P, R>)>();
-    pool.in_place_scope(|s| {
-        for _ in 0..threads.min(n) {
-            let tx = tx.clone();
-            let (gate, cv) = (&gate, &cv);
-            s.spawn(move |_| loop {
-                let i = {
-                    let mut g = lock(gate);
-                    loop {
-                        if g.stop || g.claimed >= n {
-                            return;
-                        }
-                        if g.claimed < g.consumed + window {
-                            break;
-                        }
-                        // The window is full: help with the pool's other work (the frames
-                        // of the scenes in flight) before sleeping until an item is consumed.
-                        drop(g);
-                        if rayon::yield_now() != Some(rayon::Yield::Executed) {
-                            let g2 = lock(gate);
-                            if !g2.stop && g2.claimed < n && g2.claimed >= g2.consumed + window {
-                                let _ = cv.wait_timeout(g2, IDLE_POLL);
-                            }
-                        }
-                        g = lock(gate);
-                    }
-                    g.claimed += 1;
-                    g.claimed - 1
-                };
-                // (A send fails only once the consumer has stopped; the parts are dropped.)
-                let mut emit = |p: P| {
-                    let _ = tx.send((i, Event::Part(p)));
-                };
-                let r = work(i, &mut emit);
-                if tx.send((i, Event::End(r))).is_err() {
+    // A worker claims items while the window allows and then returns; it never waits. (A
+    // rayon job that waited could be running on top of the head item's own join, on the
+    // same thread, and wait for it forever.) The consuming thread spawns workers again as
+    // items are consumed, so while the window is full the pool's threads only run the
+    // items' own parallel parts.
+    let worker = |tx: std::sync::mpsc::Sender<(usize, Event<P, R>)>| {
+        let _active = Active(&gate);
+        loop {
+            let i = {
+                let mut g = lock(&gate);
+                if g.stop || g.claimed >= n || g.claimed >= g.consumed + window {
                     return;
                 }
-            });
+                g.claimed += 1;
+                g.claimed - 1
+            };
+            // (A send fails only once the consumer has stopped; the parts are dropped.)
+            let mut emit = |p: P| {
+                let _ = tx.send((i, Event::Part(p)));
+            };
+            let r = work(i, &mut emit);
+            if tx.send((i, Event::End(r))).is_err() {
+                return;
+            }
         }
-        drop(tx);
+    };
+    pool.in_place_scope(|s| {
+        let spawn_workers = || {
+            let mut g = lock(&gate);
+            let claimable = (g.consumed + window).min(n).saturating_sub(g.claimed);
+            let want = threads.min(claimable).saturating_sub(g.active);
+            for _ in 0..if g.stop { 0 } else { want } {
+                g.active += 1;
+                let tx = tx.clone();
+                let worker = &worker;
+                s.spawn(move |_| worker(tx));
+            }
+        };
+        spawn_workers();
         // Parts and results of items after the head, in arrival (= emission) order.
         let mut pending: BTreeMap<usize, Vec<Event<P, R>>> = BTreeMap::new();
         let mut next = 0usize;
@@ -130,14 +143,28 @@ where
             let go = loop {
                 let m = match buffered.next() {
                     Some(m) => m,
-                    None => match rx.recv() {
+                    None => match rx.recv_timeout(LIVENESS_POLL) {
                         Ok((i, m)) if i == next => m,
                         Ok((i, m)) => {
                             pending.entry(i).or_default().push(m);
                             continue;
                         }
-                        // Every worker is gone (only if one panicked; the scope re-raises).
-                        Err(_) => break 'run,
+                        Err(_) => {
+                            // No worker left and nothing sent: the head's worker died
+                            // (a panic, which the scope re-raises). (A worker sends before
+                            // it stops counting as active, hence the second look.)
+                            if lock(&gate).active > 0 {
+                                continue;
+                            }
+                            match rx.try_recv() {
+                                Ok((i, m)) if i == next => m,
+                                Ok((i, m)) => {
+                                    pending.entry(i).or_default().push(m);
+                                    continue;
+                                }
+                                Err(_) => break 'run,
+                            }
+                        }
                     },
                 };
                 match handle(next, m) {
@@ -151,13 +178,12 @@ where
             };
             next += 1;
             lock(&gate).consumed = next;
-            cv.notify_all();
             if !go {
                 break;
             }
+            spawn_workers();
         }
         lock(&gate).stop = true;
-        cv.notify_all();
         result
     })
 }
@@ -286,5 +312,49 @@ mod tests {
         let e = ordered_streaming(&pool(2), 100, 2, &work, &mut consume).unwrap_err();
         assert_eq!(e, "bad part");
         assert_eq!(ends, 3, "items 0-2 ended, nothing after the error");
+    }
+
+    #[test]
+    fn items_with_their_own_parallel_parts_never_deadlock() {
+        use rayon::prelude::*;
+        // Items that join on the pool, a window smaller than the items: worker jobs get
+        // run inside an item's join on the same thread. A worker that waited for the window
+        // there would wait for the item beneath it forever (seen with 2 threads).
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for threads in [2, 3] {
+                for window in [1, 2, 4] {
+                    let work = |i: usize, emit: &mut dyn FnMut(usize)| {
+                        let parts: Vec<usize> = (0..6)
+                            .into_par_iter()
+                            .with_max_len(1)
+                            .map(|k| {
+                                std::thread::sleep(std::time::Duration::from_micros(300));
+                                i * 10 + k
+                            })
+                            .collect();
+                        parts.into_iter().for_each(&mut *emit);
+                        i
+                    };
+                    let mut got = Vec::new();
+                    let mut consume = |i: usize, e: Event<usize, usize>| -> Result<bool, ()> {
+                        if let Event::Part(p) = e {
+                            got.push(p);
+                        } else {
+                            got.push(1_000_000 + i);
+                        }
+                        Ok(true)
+                    };
+                    ordered_streaming(&pool(threads), 24, window, &work, &mut consume).unwrap();
+                    let want: Vec<usize> = (0..24)
+                        .flat_map(|i| (0..6).map(move |k| i * 10 + k).chain([1_000_000 + i]))
+                        .collect();
+                    assert_eq!(got, want, "{threads} threads, window {window}");
+                }
+            }
+            let _ = done_tx.send(());
+        });
+        let finished = done_rx.recv_timeout(std::time::Duration::from_secs(120));
+        assert!(finished.is_ok(), "ordered_streaming deadlocked");
     }
 }
