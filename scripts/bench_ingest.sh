@@ -12,7 +12,8 @@
 # per-thread counters over its timed part), which other load on the machine barely changes;
 # ingest/bound there is the CPU-time ratio (target <= 1.3x), given as the ratio of the two
 # medians and as the median of the per-run ratios (ingest and bound runs alternate, so each
-# per-run ratio compares runs made moments apart). "N cores" runs use every core
+# per-run ratio compares runs made moments apart), with the smallest and largest per-run
+# ratio beside it. "N cores" runs use every core
 # (`--threads 0` / `--threads N`) and are wall time, as is the scaling (wall 1 core / wall N
 # cores): those need an idle machine, so the load average is printed before and after.
 #
@@ -51,7 +52,7 @@ while [ $# -gt 0 ]; do
     --size) SIZE="$2"; shift 2 ;;
     --driver) DRIVER="$2"; shift 2 ;;
     --instructions) INSTR=1; shift ;;
-    -h|--help) sed -n '2,39p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,40p' "$0"; exit 0 ;;
     *) DATASETS+=("$1"); shift ;;
   esac
 done
@@ -184,7 +185,11 @@ col() { cut -d' ' -f"$2" "$WORK/$1" | median; }
 # Median over the runs of (column 2 of file a, run k) / (column 2 of file b, run k): the runs
 # alternate, so each ratio compares an ingest run and a bound run made moments apart, which
 # cancels slow drifts in the machine's speed that the ratio of the two medians keeps.
-pair_ratio() { paste -d' ' "$WORK/$1" "$WORK/$2" | awk '{ if ($6 > 0) printf "%.4f\n", $2 / $6 }' | median; }
+pair_ratios() { paste -d' ' "$WORK/$1" "$WORK/$2" | awk '{ if ($6 > 0) printf "%.4f\n", $2 / $6 }'; }
+pair_ratio() { pair_ratios "$1" "$2" | median; }
+# The smallest and the largest per-run ratio, "a-b": the spread that the median hides (on a
+# noisy host the same binary against itself spreads by +-0.3).
+pair_range() { pair_ratios "$1" "$2" | sort -g | awk 'NR == 1 { a = $1 } { b = $1 } END { printf "%.2f-%.2f", a, b }'; }
 rate() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a / b }'; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 # "a/b" as "N.NNx", or "n/a" when b is 0 (the kernel's CPU-time split is tick-sampled: a
@@ -244,15 +249,16 @@ echo "cpu: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | x
   "medians of $RUNS runs; driver: $DRIVER"
 echo
 echo "| dataset | size | views | ingest 1 core (views/CPU-s) | bound 1 core (views/CPU-s) |" \
-  "ingest/bound 1 core (CPU) | median of per-run CPU ratios | user ingest/bound 1 core |" \
+  "ingest/bound 1 core (CPU) | median of per-run CPU ratios | per-run CPU ratios (min-max) |" \
+  "user ingest/bound 1 core |" \
   "sys ms/view ingest (bound) |" \
   "ingest/bound 1 core (wall) | ingest $CORES cores (views/s) |" \
   "bound $CORES cores (views/s) | ingest/bound $CORES cores (wall) |" \
   "scaling ingest ($CORES/1, wall) | scaling bound ($CORES/1, wall) | ingest CPU $CORES/1 |" \
   "bound CPU $CORES/1 |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for ds in "${DATASETS[@]}"; do
-  prepare "$ds" "|||||||||||||||" || continue
+  prepare "$ds" "||||||||||||||||" || continue
   # Ingest and bound alternate, so that both see the same load on the machine.
   : > "$WORK/i1"; : > "$WORK/in"; : > "$WORK/b1"; : > "$WORK/bn"
   for _ in $(seq "$RUNS"); do
@@ -269,6 +275,7 @@ for ds in "${DATASETS[@]}"; do
   ms() { awk -v a="$1" -v n="$views" 'BEGIN { printf "%.3f", 1000 * a / n }'; }
   echo "| $ds | ${sz:-default} | $views | $(rate "$views" "$c_i1") | $(rate "$views" "$c_b1") |" \
     "$(ratio "$c_i1" "$c_b1")x | $(awk -v r="$(pair_ratio i1 b1)" 'BEGIN { printf "%.2fx", r }') |" \
+    "$(pair_range i1 b1) |" \
     "$(ratio_x "$u_i1" "$u_b1") | $(ms "$s_i1") ($(ms "$s_b1")) |" \
     "$(ratio "$w_i1" "$w_b1")x | $(rate "$views" "$w_in") |" \
     "$(rate "$views" "$w_bn") | $(ratio "$w_in" "$w_bn")x | $(ratio "$w_i1" "$w_in") |" \
