@@ -53,7 +53,7 @@ use crate::adapter::{
     Adapter, AdapterError, DepthSource, RawView, RgbImage, SceneItem, SceneRef, Sink, Skip,
 };
 use crate::adapters::common::ScratchPool;
-use crate::error::{ErrorKind, Format, FormatError};
+use crate::error::{guarded, ErrorKind, Format, FormatError};
 use crate::formats::image_size::{image_dimensions, ImageEncoding};
 use crate::formats::tfrecord::TfRecordReader;
 use crate::formats::waymo_camera::{
@@ -177,11 +177,7 @@ impl Adapter for Waymo {
                             let decoded = record.map_err(AdapterError::from).and_then(|r| {
                                 // (A panic while decoding is this record's error, so the
                                 // frames before it are still delivered.)
-                                let d = std::panic::catch_unwind(|| decode_frame(&r))
-                                    .unwrap_or_else(|_| {
-                                        Err(ErrorKind::Invalid("decoding panicked".into()))
-                                    });
-                                d.map_err(|k| {
+                                guarded("Waymo Frame proto", || decode_frame(&r)).map_err(|k| {
                                     AdapterError::from(FormatError::new(
                                         &path,
                                         Format::WaymoProto,
@@ -370,10 +366,9 @@ fn read_frame(
     let Scratch { lidar: points, views } = scratch;
     // (A panic here or in a camera's view is that frame's or view's skip: an adapter bug,
     // reported, and independent of how frames were batched.)
-    let points_ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+    let points_ok = guarded("Waymo range images", || {
         frame_points_into(points, frame, &ctx.laser_calibrations, seg.limits)
-    }))
-    .unwrap_or_else(|_| Err(ErrorKind::Invalid("converting the range images panicked".into())));
+    });
     let lidar = points_ok.map(|()| &*points).map_err(|e| format!("record {index}: {e}"));
     let fc = FrameCtx { scene: seg.scene, path: seg.path, lidar, limits: seg.limits };
     let mut images: Vec<&CameraImage> = frame.images.iter().collect();
